@@ -1,0 +1,1005 @@
+"""Case files: parse, validate and resolve a TOML description of a 2-D SPH scene.
+
+A case file describes the tank, the particle lattice, the fluid bodies
+(rectangular ``[[fluid]]`` blocks and circular ``[[droplet]]`` bodies), the
+physical model, the time integration and the output.  :func:`load_case` and
+:func:`parse_case` turn such a file into an immutable, fully resolved
+:class:`Case` (every default filled, ``h`` absolute, ``c0`` a number).
+
+Every problem with the input raises :class:`CaseError` whose message is a
+single line ``"<source>: <detail>"`` naming the key path and what is allowed,
+so that a command-line tool can print it as it is.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import difflib
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Iterable, NoReturn, Sequence
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # pragma: no cover - Python < 3.11
+    import tomli as tomllib
+
+__all__ = [
+    "CaseError",
+    "Tank",
+    "Lattice",
+    "FluidBlock",
+    "Droplet",
+    "Physics",
+    "Time",
+    "Output",
+    "Case",
+    "load_case",
+    "parse_case",
+    "case_from_dict",
+    "apply_override",
+    "reference_speed",
+    "WALL_KINDS",
+    "LATTICE_KINDS",
+    "SCHEMES",
+    "SURFACE_TENSION_CALIBRATIONS",
+    "OUTPUT_FIELDS",
+]
+
+# --------------------------------------------------------------------------
+# Choices and limits
+# --------------------------------------------------------------------------
+
+WALL_KINDS = ("dummy", "repulsive")
+LATTICE_KINDS = ("staggered", "square")
+SCHEMES = ("riemann-limited", "riemann", "classic")
+SURFACE_TENSION_CALIBRATIONS = ("lattice", "mean-field")
+OUTPUT_FIELDS = ("x", "v", "rho", "p", "m", "kind", "id")
+ALWAYS_WRITTEN_FIELDS = ("x", "id")
+
+SMOOTHING_RATIO_MIN = 0.8
+SMOOTHING_RATIO_MAX = 3.0
+DEFAULT_SMOOTHING_RATIO = 1.3
+C0_PER_REFERENCE_SPEED = 10.0
+GEOMETRY_TOLERANCE = 1e-12
+FULL_WIDTH_TOLERANCE = 1e-9
+
+#: Allowed keys of every section, in the order :meth:`Case.to_toml` writes them.
+SCHEMA: dict[str, tuple[str, ...]] = {
+    "case": ("name", "dimension", "description"),
+    "tank": ("width", "height", "wall", "layers", "repulsive_spacing", "repulsive_strength"),
+    "lattice": ("kind", "spacing"),
+    "smoothing": ("h", "ratio"),
+    "fluid": ("lower", "upper", "velocity", "hydrostatic"),
+    "droplet": ("centre", "radius", "velocity"),
+    "physics": (
+        "rho0", "gamma", "c0", "gravity", "scheme", "alpha", "beta", "viscosity", "xsph",
+        "shepard_interval", "surface_tension", "surface_tension_range",
+        "surface_tension_calibration",
+    ),
+    "time": ("end", "cfl", "dt", "max_steps"),
+    "output": (
+        "directory", "times", "interval", "fields", "energy", "checkpoint_interval",
+        "checkpoint_minutes",
+    ),
+}
+#: Sections written as arrays of tables (``[[fluid]]``).
+ARRAY_SECTIONS = frozenset({"fluid", "droplet"})
+#: Keys of which at most one may be given; an override of one drops the other.
+_EXCLUSIVE_KEYS = {("smoothing", "h"): "ratio", ("smoothing", "ratio"): "h"}
+
+_NAME_PATTERN = re.compile(r"[A-Za-z0-9_.-]+")
+_TOML_LOCATION = re.compile(r"\s*\(at line (\d+), column (\d+)\)\s*$")
+_TOML_END = re.compile(r"\s*\(at end of document\)\s*$")
+_BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
+_REQUIRED = object()
+
+
+# --------------------------------------------------------------------------
+# Errors
+# --------------------------------------------------------------------------
+
+
+class CaseError(Exception):
+    """Invalid or unreadable case file; the message is always a single line."""
+
+    def __init__(self, message: str) -> None:
+        one_line = str(message).replace("\r\n", " ").replace("\n", " ").replace("\r", " ")
+        super().__init__(one_line)
+
+
+def _fail(source: str, detail: str) -> NoReturn:
+    raise CaseError(f"{source}: {detail}")
+
+
+def _hint(word: str, candidates: Iterable[str], template: str = "'{}'") -> str:
+    """Return ``" (did you mean 'x'?)"`` for the closest candidate, or ``""``."""
+    matches = difflib.get_close_matches(word, list(candidates), n=1)
+    return f" (did you mean {template.format(matches[0])}?)" if matches else ""
+
+
+def _choices(options: Sequence[str]) -> str:
+    quoted = [repr(o) for o in options]
+    return quoted[0] if len(quoted) == 1 else ", ".join(quoted[:-1]) + " or " + quoted[-1]
+
+
+def _short(text: str, limit: int = 40) -> str:
+    return text if len(text) <= limit else text[: limit - 3] + "..."
+
+
+def _describe(value: Any) -> str:
+    """Describe a TOML value by type and content, e.g. ``string 'x'``."""
+    if isinstance(value, bool):
+        return f"boolean {str(value).lower()}"
+    if isinstance(value, int):
+        return f"integer {value}"
+    if isinstance(value, float):
+        return f"float {value!r}"
+    if isinstance(value, str):
+        return f"string {_short(repr(value))}"
+    if isinstance(value, list):
+        return f"array {_short(repr(value))}"
+    if isinstance(value, dict):
+        return "a table"
+    return f"{type(value).__name__} {_short(str(value))}"
+
+
+def _bound(x: float) -> str:
+    """Format a range bound: integral values without a trailing ``.0``."""
+    return str(int(x)) if float(x).is_integer() else repr(float(x))
+
+
+def _g(x: float) -> str:
+    """Format a derived quantity compactly for messages."""
+    return f"{x:.6g}"
+
+
+def _range_text(name: str, lo, hi, lo_open: bool, hi_open: bool) -> str:
+    lo_op = "<" if lo_open else "<="
+    hi_op = "<" if hi_open else "<="
+    if lo is not None and hi is not None:
+        return f"{_bound(lo)} {lo_op} {name} {hi_op} {_bound(hi)}"
+    if lo is not None:
+        return f"{name} {'>' if lo_open else '>='} {_bound(lo)}"
+    return f"{name} {hi_op} {_bound(hi)}"
+
+
+# --------------------------------------------------------------------------
+# Value checks shared by the section reader
+# --------------------------------------------------------------------------
+
+
+def _as_number(source: str, path: str, value: Any) -> float:
+    """Return ``value`` as a finite float; ints are accepted, booleans are not."""
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        _fail(source, f"{path}: expected a number, got {_describe(value)}")
+    if not math.isfinite(value):
+        _fail(source, f"{path} = {value!r} is not a finite number")
+    return float(value)
+
+
+def _check_range(source, path, value, lo=None, hi=None, lo_open=False, hi_open=False):
+    """Raise unless ``value`` lies within the given (optionally open) bounds."""
+    number = float(value)
+    too_low = lo is not None and (number <= lo if lo_open else number < lo)
+    too_high = hi is not None and (number >= hi if hi_open else number > hi)
+    if too_low or too_high:
+        name = path.rsplit(".", 1)[-1]
+        allowed = _range_text(name, lo, hi, lo_open, hi_open)
+        _fail(source, f"{path} = {value!r} is out of range: allowed {allowed}")
+
+
+class _Table:
+    """Typed, range-checked access to one TOML table, for error messages by key path."""
+
+    def __init__(self, source: str, path: str, data: dict, label: str | None = None):
+        self.source = source
+        self.path = path
+        self.data = data
+        allowed = SCHEMA[path.split("[")[0]]
+        where = label or f"[{path}]"
+        for key in data:
+            if key not in allowed:
+                _fail(source, f"unknown key {key!r} in {where}{_hint(key, allowed)}")
+
+    def key(self, name: str) -> str:
+        return f"{self.path}.{name}"
+
+    def fail(self, detail: str) -> NoReturn:
+        _fail(self.source, detail)
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def _raw(self, name: str, default: Any) -> tuple[Any, bool]:
+        if name in self.data:
+            return self.data[name], True
+        if default is _REQUIRED:
+            self.fail(f"missing required key {self.key(name)}")
+        return default, False
+
+    def number(self, name, default=_REQUIRED, *, lo=None, hi=None, lo_open=False, hi_open=False):
+        value, given = self._raw(name, default)
+        if not given:
+            return float(value)
+        number = _as_number(self.source, self.key(name), value)
+        _check_range(self.source, self.key(name), value, lo, hi, lo_open, hi_open)
+        return number
+
+    def integer(self, name, default=_REQUIRED, *, lo=None, hi=None) -> int:
+        value, given = self._raw(name, default)
+        if given:
+            if isinstance(value, bool) or not isinstance(value, int):
+                self.fail(f"{self.key(name)}: expected an integer, got {_describe(value)}")
+            _check_range(self.source, self.key(name), value, lo, hi)
+        return int(value)
+
+    def boolean(self, name, default=_REQUIRED) -> bool:
+        value, given = self._raw(name, default)
+        if given and not isinstance(value, bool):
+            self.fail(f"{self.key(name)}: expected true or false, got {_describe(value)}")
+        return bool(value)
+
+    def string(self, name, default=_REQUIRED) -> str:
+        value, given = self._raw(name, default)
+        if given and not isinstance(value, str):
+            self.fail(f"{self.key(name)}: expected a string, got {_describe(value)}")
+        return value
+
+    def choice(self, name, default, options: Sequence[str]) -> str:
+        value = self.string(name, default)
+        if value not in options:
+            self.fail(
+                f"{self.key(name)} = {value!r} is not a valid choice: allowed "
+                f"{_choices(options)}{_hint(value, options)}"
+            )
+        return value
+
+    def vector(self, name, default=_REQUIRED) -> tuple[float, float]:
+        value, given = self._raw(name, default)
+        if not given:
+            return tuple(float(v) for v in value)
+        if not isinstance(value, list) or len(value) != 2:
+            self.fail(f"{self.key(name)}: expected an array of 2 numbers [x, y], got {_describe(value)}")
+        return tuple(_as_number(self.source, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
+
+    def number_list(self, name, default=_REQUIRED) -> tuple[float, ...]:
+        value, given = self._raw(name, default)
+        if not given:
+            return tuple(float(v) for v in value)
+        if not isinstance(value, list):
+            self.fail(f"{self.key(name)}: expected an array of numbers, got {_describe(value)}")
+        return tuple(_as_number(self.source, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
+
+    def string_list(self, name, default=_REQUIRED) -> tuple[str, ...]:
+        value, given = self._raw(name, default)
+        if not given:
+            return tuple(value)
+        if not isinstance(value, list):
+            self.fail(f"{self.key(name)}: expected an array of strings, got {_describe(value)}")
+        for i, item in enumerate(value):
+            if not isinstance(item, str):
+                self.fail(f"{self.key(name)}[{i}]: expected a string, got {_describe(item)}")
+        return tuple(value)
+
+
+# --------------------------------------------------------------------------
+# The resolved case
+# --------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class Tank:
+    """Rectangular tank ``[0, width] x [0, height]`` and its wall model (0 = automatic)."""
+
+    width: float
+    height: float
+    wall: str
+    layers: int
+    repulsive_spacing: float
+    repulsive_strength: float
+
+
+@dataclass(frozen=True)
+class Lattice:
+    """Initial particle lattice: ``kind`` and row/column ``spacing``."""
+
+    kind: str
+    spacing: float
+
+    @property
+    def nearest_spacing(self) -> float:
+        """Distance between nearest neighbours on the lattice."""
+        return self.spacing / math.sqrt(2.0) if self.kind == "staggered" else self.spacing
+
+    @property
+    def particle_area(self) -> float:
+        """Area (2-D volume) carried by one particle."""
+        return self.spacing**2 / 2.0 if self.kind == "staggered" else self.spacing**2
+
+
+@dataclass(frozen=True)
+class FluidBlock:
+    """Rectangular fluid body from ``lower`` to ``upper`` corner."""
+
+    lower: tuple[float, float]
+    upper: tuple[float, float]
+    velocity: tuple[float, float]
+    hydrostatic: bool
+
+
+@dataclass(frozen=True)
+class Droplet:
+    """Circular fluid body."""
+
+    centre: tuple[float, float]
+    radius: float
+    velocity: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Physics:
+    """Equation of state, momentum scheme and physical constants.
+
+    ``c0_auto`` records whether ``c0`` was derived from the reference speed;
+    it is informational and excluded from equality, so a case written with
+    :meth:`Case.to_toml` (which stores the number) reads back equal.
+    """
+
+    rho0: float
+    gamma: float
+    c0: float
+    c0_auto: bool = field(compare=False)
+    gravity: tuple[float, float]
+    scheme: str
+    alpha: float
+    beta: float
+    viscosity: float
+    xsph: float
+    shepard_interval: int
+    surface_tension: float
+    surface_tension_range: float
+    surface_tension_calibration: str
+
+
+@dataclass(frozen=True)
+class Time:
+    """Time integration: end time, CFL number, fixed ``dt`` (0 = adaptive), step cap (0 = none)."""
+
+    end: float
+    cfl: float
+    dt: float
+    max_steps: int
+
+
+@dataclass(frozen=True)
+class Output:
+    """Where, when and what to write."""
+
+    directory: str
+    times: tuple[float, ...]
+    interval: float
+    fields: tuple[str, ...]
+    energy: bool
+    checkpoint_interval: float
+    checkpoint_minutes: float
+
+
+@dataclass(frozen=True)
+class Case:
+    """A fully resolved, validated case; ``source`` is excluded from equality."""
+
+    name: str
+    dimension: int
+    description: str
+    tank: Tank
+    lattice: Lattice
+    h: float
+    fluids: tuple[FluidBlock, ...]
+    droplets: tuple[Droplet, ...]
+    physics: Physics
+    time: Time
+    output: Output
+    source: str = field(default="<case>", compare=False)
+
+    @property
+    def nearest_spacing(self) -> float:
+        """Nearest-neighbour distance of the initial lattice."""
+        return self.lattice.nearest_spacing
+
+    @property
+    def particle_area(self) -> float:
+        """Area carried by one particle."""
+        return self.lattice.particle_area
+
+    @property
+    def reference_speed(self) -> float:
+        """Characteristic flow speed (see :func:`reference_speed`)."""
+        return reference_speed(self)
+
+    @property
+    def gravity_magnitude(self) -> float:
+        """``|gravity|``."""
+        return math.hypot(*self.physics.gravity)
+
+    def to_dict(self) -> dict[str, Any]:
+        """The resolved case as a plain TOML-shaped document (lists, no tuples)."""
+        physics = _plain_fields(self.physics)
+        del physics["c0_auto"]
+        return {
+            "case": {"name": self.name, "dimension": self.dimension, "description": self.description},
+            "tank": _plain_fields(self.tank),
+            "lattice": _plain_fields(self.lattice),
+            "smoothing": {"h": self.h},
+            "fluid": [_plain_fields(block) for block in self.fluids],
+            "droplet": [_plain_fields(drop) for drop in self.droplets],
+            "physics": physics,
+            "time": _plain_fields(self.time),
+            "output": _plain_fields(self.output),
+        }
+
+    def to_toml(self) -> str:
+        """The resolved case as TOML text that :func:`parse_case` reads back equal."""
+        header = [f"# sphnb case {self.name!r}, fully resolved"]
+        if self.physics.c0_auto:
+            header.append(
+                f"# physics.c0 was derived automatically: {C0_PER_REFERENCE_SPEED:g} x reference "
+                f"speed {self.reference_speed!r} m/s"
+            )
+        return "\n".join(header) + "\n" + _dump_toml(self.to_dict())
+
+
+def _plain_fields(obj: Any) -> dict[str, Any]:
+    return {f.name: _plain(getattr(obj, f.name)) for f in dataclasses.fields(obj)}
+
+
+def _plain(value: Any) -> Any:
+    return [_plain(v) for v in value] if isinstance(value, (tuple, list)) else value
+
+
+# --------------------------------------------------------------------------
+# Reference speed
+# --------------------------------------------------------------------------
+
+
+def reference_speed(case_like: Any) -> float:
+    """Characteristic flow speed of a case; the automatic sound speed is 10x this.
+
+    ``case_like`` needs ``tank.width``, ``fluids``, ``droplets`` and
+    ``physics.gravity`` (a :class:`Case` qualifies).  Blocks spanning the tank
+    contribute ``sqrt(g H)`` (a dam-break front ``2 sqrt(g H)`` otherwise) plus
+    their speed; droplets contribute their impact speed after falling onto the
+    highest block top beneath them (or the floor).
+    """
+    return _reference_speed(
+        case_like.tank.width, case_like.fluids, case_like.droplets, case_like.physics.gravity
+    )
+
+
+def _reference_speed(width, fluids, droplets, gravity) -> float:
+    g = math.hypot(*gravity)
+    speeds = [0.0]
+    for block in fluids:
+        depth = block.upper[1] - block.lower[1]
+        spans_tank = (
+            block.lower[0] <= FULL_WIDTH_TOLERANCE and block.upper[0] >= width - FULL_WIDTH_TOLERANCE
+        )
+        wave = math.sqrt(g * depth) * (1.0 if spans_tank else 2.0)
+        speeds.append(wave + math.hypot(*block.velocity))
+    for drop in droplets:
+        cx, cy = drop.centre
+        bottom = cy - drop.radius
+        surface = max(
+            (
+                block.upper[1]
+                for block in fluids
+                if block.lower[0] <= cx <= block.upper[0]
+                and block.upper[1] <= bottom + GEOMETRY_TOLERANCE
+            ),
+            default=0.0,
+        )
+        fall = max(bottom - surface, 0.0)
+        speeds.append(math.sqrt(drop.velocity[0] ** 2 + drop.velocity[1] ** 2 + 2.0 * g * fall))
+    return max(speeds)
+
+
+# --------------------------------------------------------------------------
+# Entry points
+# --------------------------------------------------------------------------
+
+
+def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
+    """Read, override and validate the case file at ``path``."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        _fail(source, f"cannot read case file: not valid UTF-8 ({exc.reason} at byte {exc.start})")
+    except OSError as exc:
+        _fail(source, f"cannot read case file: {exc.strerror or exc}")
+    return parse_case(text, source=source, overrides=overrides)
+
+
+def parse_case(text: str, source: str = "<case>", overrides: Sequence[str] = ()) -> Case:
+    """Parse TOML ``text``, apply ``overrides`` (``"section.key=value"``) and validate."""
+    doc = _parse_toml(text, source)
+    for assignment in overrides:
+        apply_override(doc, assignment, source)
+    return case_from_dict(doc, source)
+
+
+def _parse_toml(text: str, source: str) -> dict:
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        message = str(exc)
+        at = _TOML_LOCATION.search(message)
+        if at:
+            where = f" at line {at[1]}, column {at[2]}"
+            message = message[: at.start()]
+        elif _TOML_END.search(message):
+            where = " at end of document"
+            message = message[: _TOML_END.search(message).start()]
+        else:
+            where = ""
+        _fail(source, f"TOML syntax error{where}: {message}")
+
+
+# --------------------------------------------------------------------------
+# Overrides
+# --------------------------------------------------------------------------
+
+
+def _parse_override_value(raw: str) -> Any:
+    """Read ``raw`` as a TOML value, or keep it as a plain string."""
+    try:
+        return tomllib.loads("v = " + raw)["v"]
+    except tomllib.TOMLDecodeError:
+        return raw
+
+
+def apply_override(doc: dict, assignment: str, source: str = "<case>") -> None:
+    """Apply one ``--set`` assignment such as ``physics.alpha=0.01`` or ``droplet.0.radius=0.1``.
+
+    Arrays of tables take a 0-based index; the index one past the end adds an
+    entry.  Setting ``smoothing.h`` drops ``smoothing.ratio`` and vice versa.
+    """
+    text = str(assignment)
+    where = f"--set {text!r}"
+    if "=" not in text:
+        _fail(source, f"{where}: expected section.key=value, e.g. --set physics.alpha=0.01")
+    path, raw = (part.strip() for part in text.split("=", 1))
+    parts = path.split(".")
+    section = parts[0]
+    if section not in SCHEMA:
+        _fail(source, f"{where}: unknown section [{section}]{_hint(section, SCHEMA, '[{}]')}")
+    allowed = SCHEMA[section]
+
+    if section in ARRAY_SECTIONS:
+        if len(parts) != 3 or not parts[1].isdigit():
+            _fail(
+                source,
+                f"{where}: [[{section}]] is an array of tables: address an entry by its index, "
+                f"e.g. --set {section}.0.{allowed[0]}=...",
+            )
+        index, key = int(parts[1]), parts[2]
+        if key not in allowed:
+            _fail(source, f"{where}: unknown key {key!r} in [[{section}]]{_hint(key, allowed)}")
+        entries = doc.setdefault(section, [])
+        if not isinstance(entries, list):
+            _fail(source, f"{where}: {section} in the case file is not an array of tables [[{section}]]")
+        if index > len(entries):
+            _fail(
+                source,
+                f"{where}: there is no {section}[{index}]: the case has {len(entries)} "
+                f"[[{section}]] entries (use index {len(entries)} to add one)",
+            )
+        if index == len(entries):
+            entries.append({})
+        target = entries[index]
+    else:
+        if len(parts) != 2:
+            _fail(source, f"{where}: expected section.key=value, got the path {path!r}")
+        key = parts[1]
+        if key not in allowed:
+            _fail(source, f"{where}: unknown key {key!r} in [{section}]{_hint(key, allowed)}")
+        target = doc.setdefault(section, {})
+
+    if not isinstance(target, dict):
+        _fail(source, f"{where}: {section} in the case file is not a table")
+    target[key] = _parse_override_value(raw)
+    other = _EXCLUSIVE_KEYS.get((section, key))
+    if other:
+        target.pop(other, None)
+
+
+# --------------------------------------------------------------------------
+# Validation and resolution
+# --------------------------------------------------------------------------
+
+
+def _section(doc: dict, source: str, name: str) -> _Table:
+    return _Table(source, name, doc.get(name, {}))
+
+
+def _array_section(doc: dict, source: str, name: str) -> list[_Table]:
+    tables = []
+    for i, entry in enumerate(doc.get(name, [])):
+        path = f"{name}[{i}]"
+        if not isinstance(entry, dict):
+            _fail(source, f"{path}: expected a table written as [[{name}]], got {_describe(entry)}")
+        tables.append(_Table(source, path, entry, label=path))
+    return tables
+
+
+def _check_top_level(doc: dict, source: str) -> None:
+    for key, value in doc.items():
+        if key in SCHEMA:
+            if key in ARRAY_SECTIONS and not isinstance(value, list):
+                _fail(source, f"{key}: expected an array of tables written as [[{key}]], got {_describe(value)}")
+            if key not in ARRAY_SECTIONS and not isinstance(value, dict):
+                _fail(source, f"{key}: expected a single table written as [{key}], got {_describe(value)}")
+            continue
+        if isinstance(value, (dict, list)):
+            _fail(source, f"unknown section [{key}]{_hint(key, SCHEMA, '[{}]')}")
+        owners = [name for name, keys in SCHEMA.items() if key in keys]
+        hint = f" (did you mean {owners[0]}.{key}?)" if owners else ""
+        _fail(source, f"unknown top-level key {key!r}: keys belong inside a section such as [case]{hint}")
+
+
+def _default_name(source: str) -> str:
+    if source.startswith("<"):
+        return "case"
+    stem = re.sub(r"[^A-Za-z0-9_.-]", "_", Path(source).stem)
+    return stem or "case"
+
+
+def case_from_dict(doc: dict, source: str = "<case>") -> Case:
+    """Validate a parsed TOML document and resolve it into a :class:`Case`."""
+    _check_top_level(doc, source)
+
+    meta = _section(doc, source, "case")
+    name = meta.string("name", _default_name(source))
+    if not _NAME_PATTERN.fullmatch(name):
+        meta.fail(f"case.name = {name!r} is not valid: use only letters, digits, '_', '.' and '-'")
+    dimension = meta.integer("dimension", 2)
+    if dimension == 3:
+        meta.fail("case.dimension = 3: 3-D cases are not supported yet (set dimension = 2)")
+    if dimension != 2:
+        meta.fail(f"case.dimension = {dimension} is not supported: only dimension = 2")
+    description = meta.string("description", "")
+
+    tank = _read_tank(_section(doc, source, "tank"))
+    lattice = _read_lattice(_section(doc, source, "lattice"))
+    h = _read_smoothing(_section(doc, source, "smoothing"), lattice)
+    fluids = tuple(_read_fluid(t) for t in _array_section(doc, source, "fluid"))
+    droplets = tuple(_read_droplet(t) for t in _array_section(doc, source, "droplet"))
+    physics_table = _section(doc, source, "physics")
+    physics = _read_physics(physics_table)
+    time = _read_time(_section(doc, source, "time"))
+    output = _read_output(_section(doc, source, "output"), name, time)
+
+    _check_geometry(source, tank, lattice, h, fluids, droplets)
+
+    if physics.c0_auto:
+        speed = _reference_speed(tank.width, fluids, droplets, physics.gravity)
+        if speed <= 0.0:
+            physics_table.fail(
+                "physics.c0: cannot derive c0 automatically (no gravity and no motion): set physics.c0"
+            )
+        physics = dataclasses.replace(physics, c0=C0_PER_REFERENCE_SPEED * speed)
+
+    return Case(
+        name=name,
+        dimension=dimension,
+        description=description,
+        tank=tank,
+        lattice=lattice,
+        h=h,
+        fluids=fluids,
+        droplets=droplets,
+        physics=physics,
+        time=time,
+        output=output,
+        source=source,
+    )
+
+
+def _read_tank(t: _Table) -> Tank:
+    return Tank(
+        width=t.number("width", lo=0, lo_open=True),
+        height=t.number("height", lo=0, lo_open=True),
+        wall=t.choice("wall", "dummy", WALL_KINDS),
+        layers=t.integer("layers", 0, lo=0),
+        repulsive_spacing=t.number("repulsive_spacing", 0.0, lo=0),
+        repulsive_strength=t.number("repulsive_strength", 0.0, lo=0),
+    )
+
+
+def _read_lattice(t: _Table) -> Lattice:
+    return Lattice(
+        kind=t.choice("kind", "staggered", LATTICE_KINDS),
+        spacing=t.number("spacing", lo=0, lo_open=True),
+    )
+
+
+def _read_smoothing(t: _Table, lattice: Lattice) -> float:
+    """Resolve the absolute smoothing length from ``h`` or ``ratio``."""
+    nearest = lattice.nearest_spacing
+    if t.has("h") and t.has("ratio"):
+        t.fail("smoothing: give either smoothing.h or smoothing.ratio, not both")
+    if not t.has("h"):
+        ratio = t.number("ratio", DEFAULT_SMOOTHING_RATIO, lo=SMOOTHING_RATIO_MIN, hi=SMOOTHING_RATIO_MAX)
+        return ratio * nearest
+    h = t.number("h", lo=0, lo_open=True)
+    ratio = h / nearest
+    slack = 1e-9  # lets a ratio at a bound survive the round trip through h
+    if not SMOOTHING_RATIO_MIN * (1 - slack) <= ratio <= SMOOTHING_RATIO_MAX * (1 + slack):
+        t.fail(
+            f"smoothing.h = {h!r} gives h / nearest spacing = {ratio:.4g} on the {lattice.kind} "
+            f"lattice (nearest spacing {_g(nearest)}), outside the allowed "
+            f"{_bound(SMOOTHING_RATIO_MIN)} to {_bound(SMOOTHING_RATIO_MAX)}: choose h between "
+            f"{_g(SMOOTHING_RATIO_MIN * nearest)} and {_g(SMOOTHING_RATIO_MAX * nearest)}"
+        )
+    return h
+
+
+def _read_fluid(t: _Table) -> FluidBlock:
+    lower = t.vector("lower")
+    upper = t.vector("upper")
+    for axis, label in enumerate("xy"):
+        if lower[axis] >= upper[axis]:
+            t.fail(
+                f"{t.path}: lower {label} = {lower[axis]!r} must be less than upper "
+                f"{label} = {upper[axis]!r} (lower is the bottom-left corner)"
+            )
+    return FluidBlock(
+        lower=lower,
+        upper=upper,
+        velocity=t.vector("velocity", (0.0, 0.0)),
+        hydrostatic=t.boolean("hydrostatic", True),
+    )
+
+
+def _read_droplet(t: _Table) -> Droplet:
+    return Droplet(
+        centre=t.vector("centre"),
+        radius=t.number("radius", lo=0, lo_open=True),
+        velocity=t.vector("velocity", (0.0, 0.0)),
+    )
+
+
+def _read_physics(t: _Table) -> Physics:
+    """Read ``[physics]``; an automatic ``c0`` is left as NaN for the caller to resolve."""
+    raw_c0 = t.data.get("c0", "auto")
+    if raw_c0 == "auto":
+        c0, c0_auto = math.nan, True
+    elif isinstance(raw_c0, str):
+        t.fail(f"physics.c0 = {raw_c0!r} is not valid: give a positive number or 'auto'")
+    else:
+        c0, c0_auto = t.number("c0", lo=0, lo_open=True), False
+    return Physics(
+        rho0=t.number("rho0", 1000.0, lo=0, lo_open=True),
+        gamma=t.number("gamma", 7.0, lo=1, hi=10),
+        c0=c0,
+        c0_auto=c0_auto,
+        gravity=t.vector("gravity", (0.0, -9.81)),
+        scheme=t.choice("scheme", "riemann-limited", SCHEMES),
+        alpha=t.number("alpha", 0.02, lo=0, hi=5),
+        beta=t.number("beta", 0.0, lo=0, hi=10),
+        viscosity=t.number("viscosity", 0.0, lo=0),
+        xsph=t.number("xsph", 0.5, lo=0, hi=1),
+        shepard_interval=t.integer("shepard_interval", 30, lo=0),
+        surface_tension=t.number("surface_tension", 0.0, lo=0),
+        surface_tension_range=t.number("surface_tension_range", 1.0, lo=0, hi=2, lo_open=True),
+        surface_tension_calibration=t.choice(
+            "surface_tension_calibration", "lattice", SURFACE_TENSION_CALIBRATIONS
+        ),
+    )
+
+
+def _read_time(t: _Table) -> Time:
+    return Time(
+        end=t.number("end", lo=0, lo_open=True),
+        cfl=t.number("cfl", 0.3, lo=0, hi=1, lo_open=True),
+        dt=t.number("dt", 0.0, lo=0),
+        max_steps=t.integer("max_steps", 0, lo=0),
+    )
+
+
+def _read_output(t: _Table, name: str, time: Time) -> Output:
+    times = t.number_list("times", ())
+    for i, value in enumerate(times):
+        if value <= 0.0:
+            t.fail(f"output.times[{i}] = {value!r} is out of range: output times must be > 0")
+        if value > time.end:
+            t.fail(
+                f"output.times[{i}] = {value!r} is after time.end = {time.end!r}: "
+                "remove it or increase time.end"
+            )
+        if i and value <= times[i - 1]:
+            t.fail(
+                f"output.times[{i}] = {value!r} is not after output.times[{i - 1}] = "
+                f"{times[i - 1]!r}: output times must be strictly increasing"
+            )
+
+    requested = t.string_list("fields", OUTPUT_FIELDS)
+    seen: set[str] = set()
+    for i, item in enumerate(requested):
+        if item not in OUTPUT_FIELDS:
+            t.fail(
+                f"output.fields[{i}] = {item!r} is not a known field: allowed "
+                f"{_choices(OUTPUT_FIELDS)}{_hint(item, OUTPUT_FIELDS)}"
+            )
+        if item in seen:
+            t.fail(f"output.fields[{i}]: {item!r} is listed twice")
+        seen.add(item)
+    fields = tuple(f for f in OUTPUT_FIELDS if f in seen or f in ALWAYS_WRITTEN_FIELDS)
+
+    return Output(
+        directory=t.string("directory", "") or f"runs/{name}",
+        times=times,
+        interval=t.number("interval", 0.0, lo=0),
+        fields=fields,
+        energy=t.boolean("energy", True),
+        checkpoint_interval=t.number("checkpoint_interval", 0.0, lo=0),
+        checkpoint_minutes=t.number("checkpoint_minutes", 10.0, lo=0),
+    )
+
+
+# --------------------------------------------------------------------------
+# Geometry
+# --------------------------------------------------------------------------
+
+
+def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, droplets) -> None:
+    """Check that the bodies fit the tank, resolve on the lattice and do not overlap."""
+    if not fluids and not droplets:
+        _fail(source, "the case has no fluid: add a [[fluid]] block or a [[droplet]]")
+    width, height = tank.width, tank.height
+    spacing = lattice.spacing
+    tol = GEOMETRY_TOLERANCE
+    tank_text = f"the tank spans [0, {_g(width)}] x [0, {_g(height)}]"
+
+    for i, block in enumerate(fluids):
+        body = f"fluid[{i}]"
+        for axis, label, size, size_key in ((0, "x", width, "tank.width"), (1, "y", height, "tank.height")):
+            if block.lower[axis] < -tol:
+                _fail(source, f"{body} lies partly outside the tank: lower {label} = "
+                              f"{block.lower[axis]!r} is below 0 ({tank_text})")
+            if block.upper[axis] > size + tol:
+                _fail(source, f"{body} lies partly outside the tank: upper {label} = "
+                              f"{block.upper[axis]!r} exceeds {size_key} = {size!r} ({tank_text})")
+        for axis, label in ((0, "width"), (1, "height")):
+            extent = block.upper[axis] - block.lower[axis]
+            if extent < 2.0 * spacing * (1 - 1e-9):
+                _fail(source, f"{body} is too small for the lattice: its {label} {_g(extent)} is less "
+                              f"than 2 x lattice.spacing = {_g(2.0 * spacing)}: reduce lattice.spacing "
+                              "or enlarge the block")
+
+    for i, drop in enumerate(droplets):
+        body = f"droplet[{i}]"
+        (cx, cy), r = drop.centre, drop.radius
+        edges = (
+            (cx - r < -tol, f"its left edge x = centre x - radius = {_g(cx - r)} is below 0"),
+            (cx + r > width + tol, f"its right edge x = centre x + radius = {_g(cx + r)} exceeds tank.width = {width!r}"),
+            (cy - r < -tol, f"its bottom y = centre y - radius = {_g(cy - r)} is below the floor y = 0"),
+            (cy + r > height + tol, f"its top y = centre y + radius = {_g(cy + r)} exceeds tank.height = {height!r}"),
+        )
+        for outside, why in edges:
+            if outside:
+                _fail(source, f"{body} lies partly outside the tank: {why} ({tank_text})")
+        if r < spacing * (1 - 1e-9):
+            _fail(source, f"{body} is too small for the lattice: its radius {r!r} is less than "
+                          f"lattice.spacing = {spacing!r}: reduce lattice.spacing or enlarge the droplet")
+
+    for j, second in enumerate(fluids):
+        for i, first in enumerate(fluids[:j]):
+            x0, x1 = max(first.lower[0], second.lower[0]), min(first.upper[0], second.upper[0])
+            y0, y1 = max(first.lower[1], second.lower[1]), min(first.upper[1], second.upper[1])
+            if x1 - x0 > tol and y1 - y0 > tol:
+                _fail(source, f"fluid[{j}] overlaps fluid[{i}] (they share the region [{_g(x0)}, {_g(x1)}] "
+                              f"x [{_g(y0)}, {_g(y1)}]): fluid bodies must not intersect")
+
+    for j, second in enumerate(droplets):
+        for i, first in enumerate(droplets[:j]):
+            distance = math.dist(first.centre, second.centre)
+            reach = first.radius + second.radius
+            if distance < reach - tol:
+                _fail(source, f"droplet[{j}] overlaps droplet[{i}] (their centres are {_g(distance)} apart, "
+                              f"less than the sum of their radii {_g(reach)}): fluid bodies must not intersect")
+
+    for i, drop in enumerate(droplets):
+        for j, block in enumerate(fluids):
+            why = _droplet_block_overlap(drop, block)
+            if why:
+                _fail(source, f"droplet[{i}] overlaps fluid[{j}] ({why}): fluid bodies must not intersect")
+
+    half_side = min(width, height) / 2.0
+    if 2.0 * h >= half_side:
+        _fail(source, f"kernel support 2h = {_g(2.0 * h)} is not smaller than half the smaller tank "
+                      f"side ({_g(half_side)}): reduce smoothing.h or lattice.spacing, or enlarge the tank")
+
+
+def _droplet_block_overlap(drop: Droplet, block: FluidBlock) -> str | None:
+    """Explain how a droplet intersects a block, or return None if it does not."""
+    (cx, cy), r = drop.centre, drop.radius
+    (lx, ly), (ux, uy) = block.lower, block.upper
+    px, py = min(max(cx, lx), ux), min(max(cy, ly), uy)
+    distance = math.hypot(cx - px, cy - py)
+    if distance >= r - GEOMETRY_TOLERANCE:
+        return None
+    within_x, within_y = lx <= cx <= ux, ly <= cy <= uy
+    if within_x and within_y:
+        return f"its centre ({_g(cx)}, {_g(cy)}) lies inside the block"
+    if within_x and cy > uy:
+        return f"the circle reaches down to y = {_g(cy - r)}, below the block top y = {_g(uy)}"
+    if within_x:
+        return f"the circle reaches up to y = {_g(cy + r)}, above the block bottom y = {_g(ly)}"
+    if within_y and cx > ux:
+        return f"the circle reaches x = {_g(cx - r)}, left of the block's right side x = {_g(ux)}"
+    if within_y:
+        return f"the circle reaches x = {_g(cx + r)}, right of the block's left side x = {_g(lx)}"
+    return (f"the block corner ({_g(px)}, {_g(py)}) is {_g(distance)} from the droplet centre, "
+            f"less than the radius {_g(r)}")
+
+
+# --------------------------------------------------------------------------
+# TOML writer
+# --------------------------------------------------------------------------
+
+_TOML_ESCAPES = {'"': '\\"', "\\": "\\\\", "\b": "\\b", "\t": "\\t", "\n": "\\n", "\f": "\\f", "\r": "\\r"}
+
+
+def _toml_string(text: str) -> str:
+    out = []
+    for ch in text:
+        if ch in _TOML_ESCAPES:
+            out.append(_TOML_ESCAPES[ch])
+        elif ord(ch) < 0x20 or ord(ch) == 0x7F:
+            out.append(f"\\u{ord(ch):04X}")
+        else:
+            out.append(ch)
+    return '"' + "".join(out) + '"'
+
+
+def _toml_key(key: str) -> str:
+    return key if _BARE_KEY.fullmatch(key) else _toml_string(key)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if math.isnan(value):
+            return "nan"
+        if math.isinf(value):
+            return "inf" if value > 0 else "-inf"
+        return repr(value)
+    if isinstance(value, str):
+        return _toml_string(value)
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {type(value).__name__} as a TOML value")
+
+
+def _dump_toml(doc: dict[str, Any]) -> str:
+    """Write a document of tables and arrays of tables holding scalar/array values."""
+    lines: list[str] = []
+
+    def table(header: str, body: dict[str, Any]) -> None:
+        lines.append("")
+        lines.append(header)
+        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in body.items())
+
+    for name, body in doc.items():
+        if isinstance(body, list):
+            for entry in body:
+                table(f"[[{_toml_key(name)}]]", entry)
+        else:
+            table(f"[{_toml_key(name)}]", body)
+    return "\n".join(lines).lstrip("\n") + "\n"

@@ -1,0 +1,158 @@
+"""Linked-cell neighbour grid built by counting sort.
+
+Particles are binned into square cells whose side is at least the kernel
+support 2h, then the particle arrays are physically reordered into cell order
+(a gather), so that the neighbours of a particle lie in three contiguous index
+ranges: one per row of the 3 x 3 block of cells around it. The grid carries one
+empty padding cell on every side, so the block never needs bounds checks.
+
+The grid geometry is fixed for a run (the tank does not move): `GridSpec` holds
+the origin, the cell size and the cell counts.
+"""
+from dataclasses import dataclass
+
+import numba as nb
+import numpy as np
+
+OUT_OF_DOMAIN = -1
+
+
+@dataclass(frozen=True)
+class GridSpec:
+    origin: tuple  # lower-left corner of the valid domain (m)
+    upper: tuple  # upper-right corner of the valid domain (m)
+    cell: float  # cell side (m), >= kernel support
+    nx: int  # cells per row, including the two padding cells
+    ny: int
+
+    @property
+    def n_cells(self):
+        return self.nx * self.ny
+
+
+def make_grid_spec(lower, upper, support):
+    """Cells of side >= `support` covering [lower, upper], plus one padding cell per side."""
+    lower = np.asarray(lower, dtype=np.float64)
+    upper = np.asarray(upper, dtype=np.float64)
+    extent = upper - lower
+    counts = np.maximum(np.floor(extent / support).astype(np.int64), 1)
+    cell = float(np.max(extent / counts))  # the same side in both directions
+    counts = np.ceil(extent / cell - 1e-9).astype(np.int64)
+    return GridSpec(
+        origin=(float(lower[0]), float(lower[1])),
+        upper=(float(upper[0]), float(upper[1])),
+        cell=cell,
+        nx=int(counts[0]) + 2,
+        ny=int(counts[1]) + 2,
+    )
+
+
+@nb.njit(parallel=True, cache=True)
+def assign_cells(x, ox, oy, ux, uy, inv_cell, nx, cell_of):
+    """Cell index of every particle (padding offset included); OUT_OF_DOMAIN outside."""
+    for i in nb.prange(x.shape[0]):
+        xi = x[i, 0]
+        yi = x[i, 1]
+        if xi >= ox and xi < ux and yi >= oy and yi < uy:
+            cx = int((xi - ox) * inv_cell) + 1
+            cy = int((yi - oy) * inv_cell) + 1
+            cell_of[i] = cy * nx + cx
+        else:  # also catches NaN, for which every comparison is false
+            cell_of[i] = OUT_OF_DOMAIN
+
+
+@nb.njit(cache=True)
+def counting_sort(cell_of, n_cells, cell_start, order, cell_sorted):
+    """Stable counting sort of particles by cell.
+
+    Fills `cell_start` (n_cells + 1 prefix offsets), `order` (sorted position ->
+    old index) and `cell_sorted` (cell of each sorted particle). Returns the
+    index of the first particle outside the domain, or -1 if none.
+    """
+    cell_start[:] = 0
+    for i in range(cell_of.shape[0]):
+        c = cell_of[i]
+        if c < 0:
+            return i
+        cell_start[c + 1] += 1
+    for c in range(n_cells):
+        cell_start[c + 1] += cell_start[c]
+    # reuse cell_sorted as the running insertion cursor per cell is not possible
+    # (it is per particle), so walk with a copy of the offsets
+    cursor = cell_start[:n_cells].copy()
+    for i in range(cell_of.shape[0]):
+        c = cell_of[i]
+        k = cursor[c]
+        order[k] = i
+        cell_sorted[k] = c
+        cursor[c] = k + 1
+    return -1
+
+
+@nb.njit(parallel=True, cache=True)
+def gather_rows(a, order, tmp):
+    """a <- a[order] for a 2-D array, through the buffer tmp."""
+    for k in nb.prange(order.shape[0]):
+        for d in range(a.shape[1]):
+            tmp[k, d] = a[order[k], d]
+    for k in nb.prange(order.shape[0]):
+        for d in range(a.shape[1]):
+            a[k, d] = tmp[k, d]
+
+
+@nb.njit(parallel=True, cache=True)
+def gather(a, order, tmp):
+    """a <- a[order] for a 1-D array, through the buffer tmp (same dtype)."""
+    for k in nb.prange(order.shape[0]):
+        tmp[k] = a[order[k]]
+    for k in nb.prange(order.shape[0]):
+        a[k] = tmp[k]
+
+
+def brute_force_pairs(x, radius):
+    """All pairs (i < j) closer than `radius`, by direct comparison (for tests)."""
+    d = x[:, None, :] - x[None, :, :]
+    r2 = np.einsum("ijk,ijk->ij", d, d)
+    i, j = np.nonzero(np.triu(r2 < radius * radius, k=1))
+    return set(zip(i.tolist(), j.tolist()))
+
+
+@nb.njit(cache=True)
+def _grid_pairs(x, cell_sorted, cell_start, nx, radius, out):
+    n = 0
+    r2max = radius * radius
+    for i in range(x.shape[0]):
+        c = cell_sorted[i]
+        for row in range(-1, 2):
+            base = c + row * nx
+            for j in range(cell_start[base - 1], cell_start[base + 2]):
+                if j <= i:
+                    continue
+                dx = x[i, 0] - x[j, 0]
+                dy = x[i, 1] - x[j, 1]
+                if dx * dx + dy * dy < r2max:
+                    out[n, 0] = i
+                    out[n, 1] = j
+                    n += 1
+    return n
+
+
+def grid_pairs(x, spec, radius):
+    """Pairs found through the cell grid, as original indices (for tests)."""
+    n = x.shape[0]
+    cell_of = np.empty(n, np.int64)
+    assign_cells(x, spec.origin[0], spec.origin[1], spec.upper[0], spec.upper[1], 1.0 / spec.cell, spec.nx, cell_of)
+    cell_start = np.empty(spec.n_cells + 1, np.int64)
+    order = np.empty(n, np.int64)
+    cell_sorted = np.empty(n, np.int64)
+    bad = counting_sort(cell_of, spec.n_cells, cell_start, order, cell_sorted)
+    if bad >= 0:
+        raise ValueError(f"particle {bad} lies outside the grid")
+    xs = x[order]
+    out = np.empty((n * (n - 1) // 2 + 1, 2), np.int64)
+    k = _grid_pairs(xs, cell_sorted, cell_start, spec.nx, radius, out)
+    pairs = set()
+    for a, b in out[:k]:
+        i, j = int(order[a]), int(order[b])
+        pairs.add((min(i, j), max(i, j)))
+    return pairs

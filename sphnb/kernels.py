@@ -1,0 +1,45 @@
+"""Wendland C2 smoothing kernel (Wendland 1995), support radius 2h.
+
+physics.md, "Kernel": with q = r/h, 0 <= q <= 2,
+    W(r)  = a_D (1 - q/2)^4 (2q + 1)
+    W'(r) = -5 a_D q (1 - q/2)^3 / h
+so that grad_i W_ij = W'(r) e_ij = -(5 a_D / h^2) (1 - q/2)^3 x_ij.
+
+The dimension enters only through the normalisation a_D, so a 3-D solver needs
+a different constant and grid, not different kernel code.
+"""
+import math
+
+import numba as nb
+
+SUPPORT = 2.0  # kernel support radius in units of h
+
+
+def wendland_c2_constant(h, dim):
+    """Normalisation a_D so that the kernel integrates to one."""
+    if dim == 2:
+        return 7.0 / (4.0 * math.pi * h * h)
+    if dim == 3:
+        return 21.0 / (16.0 * math.pi * h ** 3)
+    raise ValueError(f"Wendland C2 is implemented for 2-D and 3-D, not dim={dim}")
+
+
+@nb.njit(inline="always", cache=True)
+def wendland_w(r, h, a_d):
+    """Kernel value W(r)."""
+    q = r / h
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    t2 = t * t
+    return a_d * t2 * t2 * (2.0 * q + 1.0)
+
+
+@nb.njit(inline="always", cache=True)
+def wendland_dw_over_r(r, h, a_d):
+    """F(r) = W'(r)/r, so that grad_i W_ij = F(r) x_ij (F <= 0)."""
+    q = r / h
+    if q >= 2.0:
+        return 0.0
+    t = 1.0 - 0.5 * q
+    return -5.0 * a_d * t * t * t / (h * h)

@@ -1,0 +1,289 @@
+"""Physics passes: fused, gather-only neighbour loops compiled per feature set.
+
+`make_passes(features)` compiles the passes a scene needs. The feature flags
+are closure constants, so numba folds the branches of disabled terms away and
+the compiled loop contains no trace of them (no `cos` without surface tension,
+no kernel value without XSPH, ...). Numeric parameters travel in one float
+array indexed by the constants below, so one compiled specialisation serves
+every case with the same features (and numba's on-disk cache keeps it).
+
+Every `prange` loop writes only to entries of its own particle i: no races,
+and the sums are evaluated in a fixed order, so results do not depend on the
+thread count.
+
+Pair notation (physics.md): x_ij = x_i - x_j, e_ij = x_ij/r, grad_i W_ij = F(r) x_ij.
+"""
+from typing import NamedTuple
+
+import numba as nb
+import numpy as np
+
+from .kernels import wendland_dw_over_r, wendland_w
+from .physics import (
+    lennard_jones_wall,
+    monaghan_viscosity,
+    pair_surface_force,
+    riemann_acoustic,
+    riemann_limited,
+    tait_density,
+    tait_pressure,
+    tait_sound_speed,
+)
+
+# fast-math without 'nnan'/'ninf', so NaN checks keep working (performance.md)
+FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
+
+# scheme codes
+CLASSIC, RIEMANN, RIEMANN_LIMITED = 0, 1, 2
+SCHEMES = {"classic": CLASSIC, "riemann": RIEMANN, "riemann-limited": RIEMANN_LIMITED}
+# wall models
+NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
+
+# indices into the parameter array
+(P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
+ P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX) = range(19)
+N_PARAMS = 19
+
+
+class Features(NamedTuple):
+    """What a scene needs compiled in; every field is a small int (a closure constant)."""
+
+    scheme: int = RIEMANN_LIMITED
+    artificial_viscosity: int = 1
+    laminar_viscosity: int = 0
+    surface_tension: int = 0
+    xsph: int = 0
+    wall: int = DUMMY
+    shepard: int = 1
+
+
+def make_passes(features: Features):
+    """Compile the passes for one feature set; returns a namespace of jitted functions."""
+    SCHEME = features.scheme
+    USE_AV = bool(features.artificial_viscosity)
+    USE_VISC = bool(features.laminar_viscosity)
+    USE_ST = bool(features.surface_tension)
+    USE_XSPH = bool(features.xsph)
+    WALL = features.wall
+
+    jit_par = nb.njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
+
+    @jit_par
+    def equation_of_state(rho, kind, prm, p, c):
+        """Tait pressure and sound speed of every fluid particle."""
+        rho0, b, gamma, c0 = prm[P_RHO0], prm[P_B], prm[P_GAMMA], prm[P_C0]
+        for i in nb.prange(rho.shape[0]):
+            if kind[i] == 0:
+                p[i] = tait_pressure(rho[i], rho0, b, gamma)
+                c[i] = tait_sound_speed(rho[i], rho0, c0, gamma)
+
+    @jit_par
+    def dummy_wall_state(x, rho, p, kind, cell, cell_start, prm):
+        """Wall pressure extrapolated from the fluid (Adami, Hu & Adams 2012):
+
+        p_w = (sum_f p_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf
+        and the wall density from the inverse Tait equation. A wall particle
+        with no fluid in reach keeps p = 0, rho = rho0.
+        """
+        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        gx, gy = prm[P_GX], prm[P_GY]
+        rho0, b, gamma = prm[P_RHO0], prm[P_B], prm[P_GAMMA]
+        nx = np.int64(prm[P_NX])
+        for i in nb.prange(x.shape[0]):
+            if kind[i] != 1:
+                continue
+            xi = x[i, 0]
+            yi = x[i, 1]
+            sw = 0.0
+            spw = 0.0
+            shx = 0.0
+            shy = 0.0
+            ci = cell[i]
+            for row in range(-1, 2):
+                base = ci + row * nx
+                for j in range(cell_start[base - 1], cell_start[base + 2]):
+                    if kind[j] != 0:
+                        continue
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    r2 = dx * dx + dy * dy
+                    if r2 >= s2:
+                        continue
+                    w = wendland_w(np.sqrt(r2), h, a_d)
+                    sw += w
+                    spw += p[j] * w
+                    shx += rho[j] * dx * w
+                    shy += rho[j] * dy * w
+            if sw > 0.0:
+                pw = (spw + gx * shx + gy * shy) / sw
+                pw = max(pw, -0.5 * b)  # keep the inverse EOS defined
+            else:
+                pw = 0.0
+            p[i] = pw
+            rho[i] = tait_density(pw, rho0, b, gamma)
+
+    @jit_par
+    def wall_sound_speed(rho, kind, prm, c):
+        for i in nb.prange(rho.shape[0]):
+            if kind[i] == 1:
+                c[i] = tait_sound_speed(rho[i], prm[P_RHO0], prm[P_C0], prm[P_GAMMA])
+
+    @jit_par
+    def fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph):
+        """The fused pair loop: continuity, momentum, viscosity, surface tension, XSPH.
+
+        Continuity: drho_i/dt = 2 rho_i sum_j V_j (v_i - v*_ij) . grad_i W_ij
+        Momentum:   dv_i/dt = -2 sum_j m_j p*_ij/(rho_i rho_j) grad_i W_ij
+                              - sum_j m_j Pi_ij grad_i W_ij + g + sum_j F_ij/m_i
+        with (p*, v*) from the pair Riemann problem along n = -e_ij, or pair
+        averages for the classic scheme (physics.md, "Discrete balance equations").
+        Dummy wall neighbours enter with the mirror velocity -v_i.
+        """
+        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        gx, gy = prm[P_GX], prm[P_GY]
+        alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
+        eps = prm[P_XSPH]
+        st_s, st_r = prm[P_ST_S], prm[P_ST_R]
+        lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
+        nx = np.int64(prm[P_NX])
+        eta2 = 0.01 * h * h
+        for i in nb.prange(x.shape[0]):
+            if kind[i] != 0:
+                continue
+            xi = x[i, 0]
+            yi = x[i, 1]
+            vix = v[i, 0]
+            viy = v[i, 1]
+            rhoi = rho[i]
+            pi_ = p[i]
+            ci_ = c[i]
+            mi = m[i]
+            s_rho = 0.0
+            s_ax = 0.0
+            s_ay = 0.0
+            s_fx = 0.0  # pairwise surface-tension force (N/m in 2-D)
+            s_fy = 0.0
+            s_xx = 0.0
+            s_xy = 0.0
+            ci = cell[i]
+            for row in range(-1, 2):
+                base = ci + row * nx
+                for j in range(cell_start[base - 1], cell_start[base + 2]):
+                    if j == i:
+                        continue
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    r2 = dx * dx + dy * dy
+                    if r2 >= s2:
+                        continue
+                    kj = kind[j]
+                    r = np.sqrt(r2)
+                    if WALL == 2 and kj == 2:
+                        f = lennard_jones_wall(r, lj_r0, lj_d)
+                        s_ax += f * dx
+                        s_ay += f * dy
+                        continue
+                    inv_r = 1.0 / r
+                    ex = dx * inv_r
+                    ey = dy * inv_r
+                    if kj == 0:
+                        vjx = v[j, 0]
+                        vjy = v[j, 1]
+                    else:  # dummy wall: mirror velocity 2 v_wall - v_i with v_wall = 0
+                        vjx = -vix
+                        vjy = -viy
+                    rhoj = rho[j]
+                    pj = p[j]
+                    cj = c[j]
+                    mj = m[j]
+                    fw = wendland_dw_over_r(r, h, a_d)
+                    gradx = fw * dx
+                    grady = fw * dy
+                    rho_bar = 0.5 * (rhoi + rhoj)
+                    if SCHEME == 0:
+                        p_star = 0.5 * (pi_ + pj)
+                        vsx = 0.5 * (vix + vjx)
+                        vsy = 0.5 * (viy + vjy)
+                    else:
+                        u_l = -(vix * ex + viy * ey)
+                        u_r = -(vjx * ex + vjy * ey)
+                        if SCHEME == 1:
+                            p_star, u_star = riemann_acoustic(u_l, u_r, pi_, pj, rhoi * ci_, rhoj * cj)
+                        else:
+                            p_star, u_star = riemann_limited(u_l, u_r, pi_, pj, rho_bar, 0.5 * (ci_ + cj))
+                        # density-weighted pair average, corrected along n = -e_ij
+                        wi = rhoi / (rhoi + rhoj)
+                        vbx = wi * vix + (1.0 - wi) * vjx
+                        vby = wi * viy + (1.0 - wi) * vjy
+                        dn = u_star + (vbx * ex + vby * ey)  # u* - vbar . n
+                        vsx = vbx - dn * ex
+                        vsy = vby - dn * ey
+                    vol_j = mj / rhoj
+                    s_rho += vol_j * ((vix - vsx) * gradx + (viy - vsy) * grady)
+                    fp = -2.0 * mj * p_star / (rhoi * rhoj)
+                    if USE_AV:
+                        vxx = (vix - vjx) * dx + (viy - vjy) * dy
+                        fp -= mj * monaghan_viscosity(vxx, r2, h, 0.5 * (ci_ + cj), rho_bar, alpha, beta)
+                    s_ax += fp * gradx
+                    s_ay += fp * grady
+                    if USE_VISC:
+                        fv = mj * 2.0 * mu / (rhoi * rhoj) * fw * r2 / (r2 + eta2)
+                        s_ax += fv * (vix - vjx)
+                        s_ay += fv * (viy - vjy)
+                    if kj == 0:
+                        if USE_ST:
+                            fs = pair_surface_force(r, st_r, st_s)
+                            s_fx += fs * ex
+                            s_fy += fs * ey
+                        if USE_XSPH:
+                            wx = mj / rho_bar * wendland_w(r, h, a_d)
+                            s_xx += wx * (vjx - vix)
+                            s_xy += wx * (vjy - viy)
+            drho[i] = 2.0 * rhoi * s_rho
+            acc[i, 0] = s_ax + gx + s_fx / mi
+            acc[i, 1] = s_ay + gy + s_fy / mi
+            xsph[i, 0] = eps * s_xx
+            xsph[i, 1] = eps * s_xy
+
+    @jit_par
+    def shepard_density(x, rho, m, kind, cell, cell_start, prm, out):
+        """rho_i = sum_j m_j W_ij / sum_j V_j W_ij over fluid and dummy walls, self included
+        (physics.md, "Shepard correction"); results go to `out` so every particle
+        sees the old densities."""
+        h, a_d, s2, w0 = prm[P_H], prm[P_AD], prm[P_SUPPORT2], prm[P_W0]
+        nx = np.int64(prm[P_NX])
+        for i in nb.prange(x.shape[0]):
+            if kind[i] != 0:
+                out[i] = rho[i]
+                continue
+            xi = x[i, 0]
+            yi = x[i, 1]
+            num = m[i] * w0
+            den = m[i] / rho[i] * w0
+            ci = cell[i]
+            for row in range(-1, 2):
+                base = ci + row * nx
+                for j in range(cell_start[base - 1], cell_start[base + 2]):
+                    if j == i or kind[j] == 2:
+                        continue
+                    dx = xi - x[j, 0]
+                    dy = yi - x[j, 1]
+                    r2 = dx * dx + dy * dy
+                    if r2 >= s2:
+                        continue
+                    w = wendland_w(np.sqrt(r2), h, a_d)
+                    num += m[j] * w
+                    den += m[j] / rho[j] * w
+            out[i] = num / den
+
+    class Passes:
+        pass
+
+    ns = Passes()
+    ns.features = features
+    ns.equation_of_state = equation_of_state
+    ns.dummy_wall_state = dummy_wall_state
+    ns.wall_sound_speed = wall_sound_speed
+    ns.fluid_rates = fluid_rates
+    ns.shepard_density = shepard_density
+    return ns

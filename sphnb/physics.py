@@ -1,0 +1,146 @@
+"""Point-wise and pair-wise physical terms, one small function each.
+
+Every function here is a formula from ../shared/docs/physics.md (section named
+in each docstring), written so that it can be checked line by line. The fused
+neighbour loops in `passes.py` call these with `inline="always"`, so naming a
+term costs nothing at run time.
+"""
+import math
+
+import numba as nb
+
+jit = nb.njit(inline="always", cache=True, error_model="numpy")
+
+# ---------------------------------------------------------------- equation of state
+
+
+@jit
+def tait_pressure(rho, rho0, b, gamma):
+    """Tait: p = B((rho/rho0)^gamma - 1), B = rho0 c0^2 / gamma."""
+    return b * ((rho / rho0) ** gamma - 1.0)
+
+
+@jit
+def tait_density(p, rho0, b, gamma):
+    """Inverse of the Tait equation: rho = rho0 (1 + p/B)^(1/gamma)."""
+    return rho0 * (1.0 + p / b) ** (1.0 / gamma)
+
+
+@jit
+def tait_sound_speed(rho, rho0, c0, gamma):
+    """c = c0 (rho/rho0)^((gamma - 1)/2)."""
+    return c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
+
+
+@jit
+def tait_elastic_energy(rho, rho0, b, gamma):
+    """Elastic energy per unit mass, e(rho) = int_rho0^rho p/rho'^2 drho' for the Tait EOS.
+
+    e = B [ (rho^(gamma-1)/rho0^gamma - 1/rho0)/(gamma - 1) + 1/rho - 1/rho0 ],
+    zero at rho0 and positive on both sides (it is the EOS's stored work).
+    """
+    return b * (((rho / rho0) ** (gamma - 1.0) - 1.0) / (rho0 * (gamma - 1.0)) + 1.0 / rho - 1.0 / rho0)
+
+
+def hydrostatic_density(depth, rho0, b, gamma, g):
+    """rho(y) = rho0 (1 + rho0 g (H - y)/B)^(1/gamma) for depth H - y below the free surface."""
+    return rho0 * (1.0 + rho0 * g * depth / b) ** (1.0 / gamma)
+
+
+# ---------------------------------------------------------------- Riemann solvers
+# A 1-D problem along n = -e_ij (from i to j): i is the left state, j the right.
+# U_L = v_i . n, U_R = v_j . n; U_L - U_R > 0 means the pair is approaching.
+
+
+@jit
+def riemann_acoustic(u_l, u_r, p_l, p_r, z_l, z_r):
+    """Plain acoustic (linearised) Riemann solver (Parshikov & Medin 2002).
+
+    u* = (Z_L U_L + Z_R U_R + p_L - p_R) / (Z_L + Z_R)
+    p* = (Z_R p_L + Z_L p_R + Z_L Z_R (U_L - U_R)) / (Z_L + Z_R)
+    Returns (p*, u*).
+    """
+    inv = 1.0 / (z_l + z_r)
+    u_star = (z_l * u_l + z_r * u_r + p_l - p_r) * inv
+    p_star = (z_r * p_l + z_l * p_r + z_l * z_r * (u_l - u_r)) * inv
+    return p_star, u_star
+
+
+@jit
+def riemann_limited(u_l, u_r, p_l, p_r, rho_bar, c_bar):
+    """Low-dissipation acoustic Riemann solver (Zhang, Hu & Adams 2017).
+
+    p* = (p_L + p_R)/2 + rhobar beta (U_L - U_R)/2,  beta = min(3 max(U_L - U_R, 0), cbar)
+    u* = (U_L + U_R)/2 + (p_L - p_R) / (2 rhobar cbar)
+    No dissipation under expansion; at most the full acoustic value under compression.
+    Returns (p*, u*).
+    """
+    du = u_l - u_r
+    beta = min(3.0 * max(du, 0.0), c_bar)
+    p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * beta * du
+    u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
+    return p_star, u_star
+
+
+# ---------------------------------------------------------------- dissipation
+
+
+@jit
+def monaghan_viscosity(vx_dot_x, r2, h, c_bar, rho_bar, alpha, beta):
+    """Artificial viscosity Pi_ij (Monaghan 1992), zero for separating pairs.
+
+    mu = h v_ij.x_ij / (r^2 + 0.01 h^2); Pi = (-alpha cbar mu + beta mu^2) / rhobar.
+    """
+    if vx_dot_x >= 0.0:
+        return 0.0
+    mu = h * vx_dot_x / (r2 + 0.01 * h * h)
+    return (-alpha * c_bar * mu + beta * mu * mu) / rho_bar
+
+
+@jit
+def morris_viscosity_factor(m_j, mu_i, mu_j, rho_i, rho_j, x_dot_gradw, r2, h):
+    """Laminar viscosity (Morris, Fox & Zhu 1997): dv_i/dt += factor * v_ij with
+
+    factor = m_j (mu_i + mu_j)/(rho_i rho_j) (x_ij . grad_i W_ij)/(r^2 + 0.01 h^2).
+    """
+    return m_j * (mu_i + mu_j) / (rho_i * rho_j) * x_dot_gradw / (r2 + 0.01 * h * h)
+
+
+# ---------------------------------------------------------------- surface tension
+
+
+@jit
+def pair_surface_force(r, range_r, strength):
+    """Magnitude of the pairwise force along e_ij (Tartakovsky & Meakin 2005).
+
+    F_ij = s cos(3 pi r / (2R)) e_ij for r <= R: repulsive below R/3, attractive
+    between R/3 and R (physics.md corrects the paper's printed argument).
+    """
+    if r >= range_r:
+        return 0.0
+    return strength * math.cos(1.5 * math.pi * r / range_r)
+
+
+def pair_surface_potential(r, range_r, strength):
+    """phi(r) = int_r^R F dr' = -s (2R/3pi) (1 + sin(3 pi r/(2R))), so that F = -dphi/dr."""
+    if r >= range_r:
+        return 0.0
+    return -strength * (2.0 * range_r / (3.0 * math.pi)) * (1.0 + math.sin(1.5 * math.pi * r / range_r))
+
+
+# ---------------------------------------------------------------- repulsive boundary particles
+
+
+@jit
+def lennard_jones_wall(r, r0, strength):
+    """Monaghan-style repulsive boundary force per unit mass divided by r (Liu & Liu 2003).
+
+    PB_ij = D ((r0/r)^12 - (r0/r)^4) x_ij / r^2 for r < r0, else 0; returns the
+    factor multiplying x_ij.
+    """
+    if r >= r0:
+        return 0.0
+    q = r0 / r
+    q2 = q * q
+    q4 = q2 * q2
+    return strength * (q4 * q4 * q4 - q4) / (r * r)

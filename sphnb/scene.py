@@ -1,0 +1,204 @@
+"""Scene building: turn a validated Case into particles.
+
+Fluid bodies are filled from a lattice (physics.md, "The paper's case,
+decoded"): `square` is one square lattice of the given spacing; `staggered` is
+two interleaved square lattices offset by half a spacing in x and y, so the
+nearest-neighbour distance is spacing/sqrt(2) and each particle stands for an
+area spacing^2/2. Pools use a lattice anchored to the tank so that blocks tile
+their area exactly; droplets use a lattice centred on the droplet, which keeps
+the drop mirror-symmetric about its vertical axis.
+
+Walls are either dummy particles in layers covering the kernel support below
+and beside the tank (Adami, Hu & Adams 2012) or the paper's single row of
+repulsive boundary particles.
+"""
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from .grid import make_grid_spec
+from .kernels import SUPPORT
+
+FLUID, DUMMY_WALL, REPULSIVE_WALL = 0, 1, 2
+KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary"}
+
+
+@dataclass
+class Scene:
+    """Initial particle arrays (fluid first, then walls) and wall parameters."""
+
+    x: np.ndarray
+    v: np.ndarray
+    rho: np.ndarray
+    m: np.ndarray
+    kind: np.ndarray
+    wall_layers: int
+    wall_spacing: float  # dummy-wall lattice spacing or repulsive-row spacing (m)
+    repulsive_r0: float  # Lennard-Jones cut-off distance (m), repulsive walls only
+    repulsive_strength: float  # Lennard-Jones D (m^2/s^2), repulsive walls only
+    grid: object  # GridSpec
+
+    @property
+    def n(self):
+        return self.x.shape[0]
+
+    @property
+    def n_fluid(self):
+        return int(np.count_nonzero(self.kind == FLUID))
+
+    @property
+    def n_wall(self):
+        return self.n - self.n_fluid
+
+
+def lattice_points(kind, spacing, lower, upper, anchor):
+    """Lattice points inside the half-open box [lower, upper) for a lattice through `anchor`."""
+    offsets = [(0.0, 0.0)]
+    if kind == "staggered":
+        offsets.append((0.5 * spacing, 0.5 * spacing))
+    pts = []
+    eps = 1e-9 * spacing
+    for ox, oy in offsets:
+        ax, ay = anchor[0] + ox, anchor[1] + oy
+        i0 = math.ceil((lower[0] - ax - eps) / spacing)
+        i1 = math.ceil((upper[0] - ax - eps) / spacing)
+        j0 = math.ceil((lower[1] - ay - eps) / spacing)
+        j1 = math.ceil((upper[1] - ay - eps) / spacing)
+        xs = ax + spacing * np.arange(i0, i1)
+        ys = ay + spacing * np.arange(j0, j1)
+        gx, gy = np.meshgrid(xs, ys, indexing="xy")
+        pts.append(np.column_stack([gx.ravel(), gy.ravel()]))
+    p = np.concatenate(pts)
+    # stable, readable order: by row, then by x
+    return p[np.lexsort((p[:, 0], p[:, 1]))]
+
+
+def block_particles(case, block):
+    """Particles of a rectangular fluid block on the tank-anchored lattice."""
+    s = case.lattice.spacing
+    quarter = 0.25 * s if case.lattice.kind == "staggered" else 0.5 * s
+    return lattice_points(case.lattice.kind, s, block.lower, block.upper, (quarter, quarter))
+
+
+def droplet_particles(case, droplet):
+    """Particles of a circular droplet on a lattice centred on the droplet."""
+    s = case.lattice.spacing
+    cx, cy = droplet.centre
+    r = droplet.radius
+    if case.lattice.kind == "staggered":
+        anchor = (cx, cy)  # the two sub-lattices swap under reflection about x = cx
+    else:
+        anchor = (cx + 0.5 * s, cy + 0.5 * s)  # cell-centred, symmetric about the centre
+    pts = lattice_points(case.lattice.kind, s, (cx - r - s, cy - r - s), (cx + r + s, cy + r + s), anchor)
+    d2 = (pts[:, 0] - cx) ** 2 + (pts[:, 1] - cy) ** 2
+    return pts[d2 < r * r * (1.0 - 1e-12)]
+
+
+def hydrostatic_block_density(case, y, top):
+    """rho(y) = rho0 (1 + rho0 g (H - y)/B)^(1/gamma) (physics.md, equation of state)."""
+    ph = case.physics
+    b = ph.rho0 * ph.c0 ** 2 / ph.gamma
+    g = -ph.gravity[1]
+    depth = np.maximum(top - y, 0.0)
+    return ph.rho0 * (1.0 + ph.rho0 * g * depth / b) ** (1.0 / ph.gamma)
+
+
+def dummy_wall_particles(case):
+    """Layers of dummy particles below and beside the tank, covering the support 2h.
+
+    Spacing sqrt(particle area) so wall and fluid number densities match; the
+    tangential spacing is adjusted so that the rows tile each wall exactly.
+    Returns positions, per-particle area, layer count and spacing.
+    """
+    dw = math.sqrt(case.particle_area)
+    layers = case.tank.layers or math.ceil(SUPPORT * case.h / dw)
+    W, H = case.tank.width, case.tank.height
+    nx = max(1, round(W / dw))
+    ny = max(1, round(H / dw))
+    sx, sy = W / nx, H / ny
+    pts, area = [], []
+    # bottom, including the corners: x from -layers*dw to W + layers*dw
+    xs = np.concatenate([-(np.arange(layers)[::-1] + 0.5) * dw, (np.arange(nx) + 0.5) * sx, W + (np.arange(layers) + 0.5) * dw])
+    ax = np.concatenate([np.full(layers, dw), np.full(nx, sx), np.full(layers, dw)])
+    for k in range(layers):
+        y = -(k + 0.5) * dw
+        pts.append(np.column_stack([xs, np.full_like(xs, y)]))
+        area.append(ax * dw)
+    # side walls up to the tank height
+    ys = (np.arange(ny) + 0.5) * sy
+    for k in range(layers):
+        for xw in (-(k + 0.5) * dw, W + (k + 0.5) * dw):
+            pts.append(np.column_stack([np.full_like(ys, xw), ys]))
+            area.append(np.full(ny, dw * sy))
+    return np.concatenate(pts), np.concatenate(area), layers, dw
+
+
+def repulsive_wall_particles(case):
+    """The paper's single row of boundary particles along the bottom and both sides."""
+    W, H = case.tank.width, case.tank.height
+    ds = case.tank.repulsive_spacing or 0.5 * case.lattice.spacing
+    nx = max(1, round(W / ds))
+    ny = max(1, round(H / ds))
+    bottom = np.column_stack([np.linspace(0.0, W, nx + 1), np.zeros(nx + 1)])
+    ys = np.linspace(0.0, H, ny + 1)[1:]
+    left = np.column_stack([np.zeros(ny), ys])
+    right = np.column_stack([np.full(ny, W), ys])
+    return np.concatenate([bottom, left, right]), W / nx
+
+
+def build_scene(case):
+    """All particles of a case: fluid blocks, droplets, then walls."""
+    ph = case.physics
+    xs, vs, rhos = [], [], []
+    for block in case.fluids:
+        p = block_particles(case, block)
+        xs.append(p)
+        vs.append(np.tile(np.asarray(block.velocity, float), (len(p), 1)))
+        if block.hydrostatic and ph.gravity[1] < 0.0:
+            rhos.append(hydrostatic_block_density(case, p[:, 1], block.upper[1]))
+        else:
+            rhos.append(np.full(len(p), ph.rho0))
+    for drop in case.droplets:
+        p = droplet_particles(case, drop)
+        xs.append(p)
+        vs.append(np.tile(np.asarray(drop.velocity, float), (len(p), 1)))
+        rhos.append(np.full(len(p), ph.rho0))
+    x = np.concatenate(xs)
+    v = np.concatenate(vs)
+    rho = np.concatenate(rhos)
+    # each particle carries its lattice area at its initial density, so the
+    # volume sum m/rho equals the geometric area of the bodies exactly
+    m = rho * case.particle_area
+    kind = np.zeros(len(x), np.int8)
+
+    h = case.h
+    r0 = 0.0
+    strength = 0.0
+    if case.tank.wall == "dummy":
+        xw, aw, layers, dw = dummy_wall_particles(case)
+        mw = ph.rho0 * aw
+        kw = DUMMY_WALL
+        margin = layers * dw
+    else:
+        xw, dw = repulsive_wall_particles(case)
+        layers = 1
+        mw = np.full(len(xw), ph.rho0 * case.particle_area)
+        kw = REPULSIVE_WALL
+        margin = 0.0
+        # the cut-off is the initial gap between the fluid and the wall row, so the
+        # starting lattice feels no wall force (physics.md, "Walls")
+        r0 = 0.5 * case.nearest_spacing
+        depth = max([b.upper[1] - b.lower[1] for b in case.fluids] + [0.0])
+        strength = case.tank.repulsive_strength or 5.0 * case.gravity_magnitude * max(depth, case.tank.height / 2)
+    x = np.concatenate([x, xw])
+    v = np.concatenate([v, np.zeros_like(xw)])
+    rho = np.concatenate([rho, np.full(len(xw), ph.rho0)])
+    m = np.concatenate([m, mw])
+    kind = np.concatenate([kind, np.full(len(xw), kw, np.int8)])
+
+    support = SUPPORT * h
+    lower = (-margin - support, -margin - support)
+    upper = (case.tank.width + margin + support, case.tank.height + support)
+    grid = make_grid_spec(lower, upper, support)
+    return Scene(x, v, rho, m, kind, layers, dw, r0, strength, grid)

@@ -1,0 +1,370 @@
+"""Tests for sphnb.case: parsing, defaults, round trip, overrides and error messages."""
+
+import math
+
+import pytest
+
+from sphnb.case import (
+    OUTPUT_FIELDS,
+    Case,
+    CaseError,
+    apply_override,
+    load_case,
+    parse_case,
+    reference_speed,
+)
+
+SPLASH = """\
+[case]
+name = "splash"
+description = "A droplet falling into a pool"
+
+[tank]
+width = 2.0
+height = 2.0
+
+[lattice]
+kind = "staggered"
+spacing = 0.02
+
+[smoothing]
+h = 0.026021529
+
+[[fluid]]
+lower = [0.0, 0.0]
+upper = [2.0, 1.0]
+
+[[droplet]]
+centre = [1.0, 1.84]
+radius = 0.16
+
+[time]
+end = 3.5
+
+[output]
+times = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.8, 1.0, 1.5, 2.0, 2.5, 3.309427]
+"""
+
+SPLASH_C0 = 10.0 * math.sqrt(2.0 * 9.81 * 0.68)
+
+
+@pytest.fixture
+def splash_text():
+    return SPLASH
+
+
+def replace(text, old, new):
+    """Edit the splash text, failing loudly if ``old`` is not in it."""
+    assert old in text, old
+    return text.replace(old, new, 1)
+
+
+def raises(text, pattern, overrides=()):
+    """Parse ``text``, expect a CaseError matching ``pattern``; return its one-line message."""
+    with pytest.raises(CaseError, match=pattern) as info:
+        parse_case(text, source="splash.toml", overrides=overrides)
+    message = str(info.value)
+    assert "\n" not in message
+    assert message.startswith("splash.toml: ")
+    return message
+
+
+# -- resolution ---------------------------------------------------------------
+
+
+def test_defaults_filled(splash_text):
+    case = parse_case(splash_text)
+    assert case.name == "splash"
+    assert case.dimension == 2
+    assert case.tank.wall == "dummy"
+    assert case.tank.layers == 0
+    assert case.lattice.kind == "staggered"
+    assert case.h == pytest.approx(0.026021529)
+    assert case.fluids[0].velocity == (0.0, 0.0)
+    assert case.fluids[0].hydrostatic is True
+    assert case.droplets[0].velocity == (0.0, 0.0)
+    physics = case.physics
+    assert (physics.rho0, physics.gamma, physics.gravity) == (1000.0, 7.0, (0.0, -9.81))
+    assert physics.scheme == "riemann-limited"
+    assert (physics.alpha, physics.beta, physics.viscosity, physics.xsph) == (0.02, 0.0, 0.0, 0.5)
+    assert physics.shepard_interval == 30
+    assert physics.surface_tension == 0.0
+    assert physics.surface_tension_range == 1.0
+    assert physics.surface_tension_calibration == "lattice"
+    assert (case.time.cfl, case.time.dt, case.time.max_steps) == (0.3, 0.0, 0)
+    assert case.output.directory == "runs/splash"
+    assert case.output.fields == OUTPUT_FIELDS
+    assert case.output.energy is True
+    assert case.output.checkpoint_interval == 0.0
+    assert case.output.checkpoint_minutes == 10.0
+    assert len(case.output.times) == 12 and case.output.times[-1] == 3.309427
+    assert isinstance(case.fluids, tuple) and isinstance(case.output.times, tuple)
+
+
+def test_lattice_properties(splash_text):
+    case = parse_case(splash_text)
+    assert case.nearest_spacing == pytest.approx(0.02 / math.sqrt(2.0))
+    assert case.particle_area == pytest.approx(0.02**2 / 2.0)
+    assert case.gravity_magnitude == pytest.approx(9.81)
+    square = parse_case(replace(splash_text, 'kind = "staggered"', 'kind = "square"').replace(
+        "h = 0.026021529", "ratio = 1.3"))
+    assert square.nearest_spacing == 0.02
+    assert square.particle_area == pytest.approx(0.02**2)
+    assert square.h == pytest.approx(1.3 * 0.02)
+
+
+def test_default_ratio_and_name(splash_text):
+    text = replace(splash_text, "[smoothing]\nh = 0.026021529\n", "")
+    text = replace(text, 'name = "splash"\n', "")
+    case = parse_case(text)
+    assert case.h == pytest.approx(1.3 * 0.02 / math.sqrt(2.0))
+    assert case.name == "case"
+    assert case.output.directory == "runs/case"
+
+
+def test_c0_auto(splash_text):
+    case = parse_case(splash_text)
+    assert case.physics.c0_auto is True
+    assert case.reference_speed == pytest.approx(3.6527, abs=1e-4)
+    assert reference_speed(case) == pytest.approx(SPLASH_C0 / 10.0)
+    assert case.physics.c0 == pytest.approx(SPLASH_C0)
+
+
+def test_c0_explicit_and_dam_break(splash_text):
+    case = parse_case(splash_text, overrides=["physics.c0=50"])
+    assert case.physics.c0 == 50.0 and case.physics.c0_auto is False
+    # A block not spanning the tank is a dam-break front: 2 sqrt(g H).
+    dam = parse_case(splash_text, overrides=["fluid.0.upper=[0.5, 1.0]"])
+    assert dam.reference_speed == pytest.approx(2.0 * math.sqrt(9.81))
+
+
+def test_c0_auto_without_gravity_or_motion(splash_text):
+    raises(splash_text, r"physics\.c0: cannot derive c0 automatically.*set physics\.c0",
+           overrides=["physics.gravity=[0, 0]"])
+
+
+def test_round_trip(splash_text):
+    case = parse_case(splash_text, overrides=["physics.scheme=classic", "output.fields=['rho']"])
+    text = case.to_toml()
+    again = parse_case(text, source="again.toml")
+    assert again == case
+    assert again.physics.c0 == case.physics.c0
+    assert "[[fluid]]" in text and "[[droplet]]" in text
+    assert "c0 = " in text and "h = " in text
+    def body(toml):
+        return [line for line in toml.splitlines() if not line.startswith("#")]
+
+    assert body(again.to_toml()) == body(text)
+
+
+def test_round_trip_escapes_strings(splash_text):
+    text = replace(splash_text, 'description = "A droplet falling into a pool"',
+                   'description = "quote \\" backslash \\\\ tab \\t newline \\n"')
+    case = parse_case(text)
+    assert parse_case(case.to_toml()) == case
+
+
+def test_load_case_file(tmp_path, splash_text):
+    path = tmp_path / "my-splash.toml"
+    path.write_text(replace(splash_text, 'name = "splash"\n', ""), encoding="utf-8")
+    case = load_case(path, overrides=["physics.alpha=0.05"])
+    assert case.name == "my-splash"
+    assert case.source == str(path)
+    assert case.physics.alpha == 0.05
+
+
+# -- overrides ----------------------------------------------------------------
+
+
+def test_override_scalar(splash_text):
+    case = parse_case(splash_text, overrides=["physics.alpha=0.01", "time.max_steps = 100"])
+    assert case.physics.alpha == 0.01
+    assert case.time.max_steps == 100
+
+
+def test_override_string_fallback(splash_text):
+    case = parse_case(splash_text, overrides=["physics.scheme=classic", "physics.c0=auto"])
+    assert case.physics.scheme == "classic"
+    assert case.physics.c0_auto
+
+
+def test_override_array_of_tables(splash_text):
+    case = parse_case(splash_text, overrides=["droplet.0.radius=0.1", "droplet.0.velocity=[0, -1]"])
+    assert case.droplets[0].radius == 0.1
+    assert case.droplets[0].velocity == (0.0, -1.0)
+
+
+def test_override_smoothing_replaces_other_key(splash_text):
+    case = parse_case(splash_text, overrides=["smoothing.ratio=1.5"])
+    assert case.h == pytest.approx(1.5 * 0.02 / math.sqrt(2.0))
+
+
+def test_override_unknown_path(splash_text):
+    message = raises(splash_text, r"--set.*unknown key 'alpah' in \[physics\] \(did you mean 'alpha'\?\)",
+                     overrides=["physics.alpah=0.01"])
+    assert "physics.alpah=0.01" in message
+    raises(splash_text, r"--set.*unknown section \[phyiscs\] \(did you mean \[physics\]\?\)",
+           overrides=["phyiscs.alpha=0.01"])
+    raises(splash_text, r"--set.*there is no droplet\[5\]", overrides=["droplet.5.radius=0.1"])
+    raises(splash_text, r"--set.*droplet\.0\.", overrides=["droplet.radius=0.1"])
+
+
+def test_override_missing_equals():
+    doc = {}
+    with pytest.raises(CaseError, match=r"--set 'physics\.alpha'.*section\.key=value"):
+        apply_override(doc, "physics.alpha", "splash.toml")
+
+
+# -- bad input ----------------------------------------------------------------
+
+
+def test_syntax_error(splash_text):
+    text = replace(splash_text, "width = 2.0", "width = = 2.0")
+    message = raises(text, r"TOML syntax error at line 6, column \d+: ")
+    assert "(at line" not in message
+
+
+def test_unknown_key_with_suggestion(splash_text):
+    text = replace(splash_text, "[time]", "[physics]\nalpah = 0.1\n\n[time]")
+    raises(text, r"unknown key 'alpah' in \[physics\] \(did you mean 'alpha'\?\)$")
+
+
+def test_unknown_key_without_suggestion(splash_text):
+    text = replace(splash_text, "[time]", "[physics]\nzzzz = 0.1\n\n[time]")
+    message = raises(text, r"unknown key 'zzzz' in \[physics\]$")
+    assert "did you mean" not in message
+
+
+def test_unknown_key_in_array_table(splash_text):
+    raises(replace(splash_text, "radius = 0.16", "radius = 0.16\nradus = 1"),
+           r"unknown key 'radus' in droplet\[0\] \(did you mean 'radius'\?\)")
+
+
+def test_unknown_section(splash_text):
+    raises(splash_text + "\n[phsyics]\nalpha = 0.1\n", r"unknown section \[phsyics\] \(did you mean \[physics\]\?\)")
+
+
+def test_wrong_type(splash_text):
+    raises(splash_text, r"physics\.alpha: expected a number, got string 'x'", overrides=["physics.alpha='x'"])
+    raises(splash_text, r"physics\.alpha: expected a number, got boolean true", overrides=["physics.alpha=true"])
+    raises(splash_text, r"time\.max_steps: expected an integer, got float 10\.0", overrides=["time.max_steps=10.0"])
+    raises(splash_text, r"fluid\[0\]\.lower: expected an array of 2 numbers", overrides=["fluid.0.lower=[0]"])
+
+
+def test_out_of_range(splash_text):
+    raises(splash_text, r"physics\.xsph = 2\.0 is out of range: allowed 0 <= xsph <= 1$",
+           overrides=["physics.xsph=2.0"])
+    raises(splash_text, r"time\.cfl = 0 is out of range: allowed 0 < cfl <= 1$", overrides=["time.cfl=0"])
+    raises(splash_text, r"tank\.width = -1\.0 is out of range: allowed width > 0",
+           overrides=["tank.width=-1.0"])
+
+
+def test_bad_choice(splash_text):
+    raises(splash_text,
+           r"physics\.scheme = 'riemman' is not a valid choice: allowed 'riemann-limited', 'riemann' or "
+           r"'classic' \(did you mean 'riemann'\?\)",
+           overrides=["physics.scheme=riemman"])
+    raises(splash_text, r"output\.fields\[1\] = 'rhoo' is not a known field.*'rho'",
+           overrides=["output.fields=['x', 'rhoo']"])
+
+
+def test_output_fields_always_include_x_and_id(splash_text):
+    case = parse_case(splash_text, overrides=["output.fields=['rho', 'v']"])
+    assert case.output.fields == ("x", "v", "rho", "id")
+    raises(splash_text, r"output\.fields\[1\]: 'v' is listed twice", overrides=["output.fields=['v', 'v']"])
+
+
+def test_missing_required(splash_text):
+    raises(replace(splash_text, "width = 2.0\n", ""), r"missing required key tank\.width$")
+    raises(replace(splash_text, "radius = 0.16\n", ""), r"missing required key droplet\[0\]\.radius$")
+
+
+def test_both_h_and_ratio(splash_text):
+    raises(replace(splash_text, "h = 0.026021529", "h = 0.026021529\nratio = 1.3"),
+           r"smoothing: give either smoothing\.h or smoothing\.ratio, not both")
+
+
+def test_h_ratio_out_of_range(splash_text):
+    raises(splash_text, r"smoothing\.h = 0\.1 gives h / nearest spacing = 7\.07.*allowed 0\.8 to 3",
+           overrides=["smoothing.h=0.1"])
+
+
+def test_droplet_outside_tank(splash_text):
+    raises(splash_text, r"droplet\[0\] lies partly outside the tank: its top y .*= 2\.04 exceeds tank\.height",
+           overrides=["droplet.0.centre=[1.0, 1.88]"])
+
+
+def test_droplet_overlapping_fluid(splash_text):
+    message = raises(splash_text, r"droplet\[0\] overlaps fluid\[0\]",
+                     overrides=["droplet.0.centre=[1.0, 1.11]"])
+    assert "y = 0.95" in message and "block top y = 1" in message
+
+
+def test_fluid_overlapping_fluid(splash_text):
+    text = replace(splash_text, "[[droplet]]", "[[fluid]]\nlower = [1.5, 0.5]\nupper = [2.0, 1.5]\n\n[[droplet]]")
+    raises(text, r"fluid\[1\] overlaps fluid\[0\] \(they share the region \[1\.5, 2\] x \[0\.5, 1\]\)")
+
+
+def test_droplet_overlapping_droplet(splash_text):
+    text = splash_text + "\n[[droplet]]\ncentre = [1.2, 1.7]\nradius = 0.1\n"
+    raises(text, r"droplet\[1\] overlaps droplet\[0\]")
+
+
+def test_spacing_larger_than_body(splash_text):
+    raises(splash_text, r"droplet\[0\] is too small for the lattice: its radius 0\.01 is less than "
+                        r"lattice\.spacing = 0\.02", overrides=["droplet.0.radius=0.01"])
+    raises(splash_text, r"fluid\[0\] is too small for the lattice: its height 0\.03 is less than "
+                        r"2 x lattice\.spacing = 0\.04", overrides=["fluid.0.upper=[2.0, 0.03]"])
+
+
+def test_no_fluid(splash_text):
+    text = replace(splash_text, "[[fluid]]\nlower = [0.0, 0.0]\nupper = [2.0, 1.0]\n", "")
+    text = replace(text, "[[droplet]]\ncentre = [1.0, 1.84]\nradius = 0.16\n", "")
+    raises(text, r"the case has no fluid: add a \[\[fluid\]\] block or a \[\[droplet\]\]")
+
+
+def test_kernel_support_too_large(splash_text):
+    raises(splash_text, r"kernel support 2h = .* is not smaller than half the smaller tank side",
+           overrides=["lattice.spacing=0.2", "smoothing.ratio=2.0", "droplet.0.radius=0.2",
+                      "tank.height=1.8", "tank.width=0.9",
+                      "fluid.0.upper=[0.9, 1.0]", "droplet.0.centre=[0.45, 1.5]"])
+
+
+def test_output_times_unsorted(splash_text):
+    raises(splash_text, r"output\.times\[1\] = 0\.5 is not after output\.times\[0\] = 1\.0: .*strictly increasing",
+           overrides=["output.times=[1.0, 0.5]"])
+
+
+def test_output_times_after_end(splash_text):
+    raises(splash_text, r"output\.times\[1\] = 4\.0 is after time\.end = 3\.5",
+           overrides=["output.times=[1.0, 4.0]"])
+
+
+def test_dimension_3(splash_text):
+    raises(replace(splash_text, 'name = "splash"', 'name = "splash"\ndimension = 3'),
+           r"case\.dimension = 3: 3-D cases are not supported yet")
+
+
+def test_nan_value(splash_text):
+    raises(splash_text, r"physics\.gravity\[1\] = nan is not a finite number", overrides=["physics.gravity=[0, nan]"])
+    raises(replace(splash_text, "end = 3.5", "end = inf"), r"time\.end = inf is not a finite number")
+
+
+def test_bad_case_name(splash_text):
+    raises(replace(splash_text, 'name = "splash"', 'name = "my splash"'), r"case\.name = 'my splash' is not valid")
+
+
+def test_unreadable_file(tmp_path):
+    missing = tmp_path / "nope.toml"
+    with pytest.raises(CaseError, match=r"nope\.toml: cannot read case file: ") as info:
+        load_case(missing)
+    assert "\n" not in str(info.value)
+    with pytest.raises(CaseError, match=r"cannot read case file"):
+        load_case(tmp_path)
+
+
+def test_case_is_frozen(splash_text):
+    case = parse_case(splash_text)
+    with pytest.raises(Exception):
+        case.h = 1.0  # type: ignore[misc]
+    assert isinstance(case, Case)
