@@ -57,8 +57,10 @@ class Features(NamedTuple):
     shepard: int = 1
 
 
-def make_passes(features: Features):
-    """Compile the passes for one feature set; returns a namespace of jitted functions."""
+def make_passes(features: Features, cache=True):
+    """Compile the passes for one feature set; returns a namespace of jitted functions.
+
+    `cache=False` skips numba's on-disk cache (needed to inspect the generated code)."""
     SCHEME = features.scheme
     USE_AV = bool(features.artificial_viscosity)
     USE_VISC = bool(features.laminar_viscosity)
@@ -66,7 +68,7 @@ def make_passes(features: Features):
     USE_XSPH = bool(features.xsph)
     WALL = features.wall
 
-    jit_par = nb.njit(parallel=True, cache=True, fastmath=FASTMATH, error_model="numpy")
+    jit_par = nb.njit(parallel=True, cache=cache, fastmath=FASTMATH, error_model="numpy")
 
     @jit_par
     def equation_of_state(rho, kind, prm, p, c):
@@ -89,7 +91,8 @@ def make_passes(features: Features):
         gx, gy = prm[P_GX], prm[P_GY]
         rho0, b, gamma = prm[P_RHO0], prm[P_B], prm[P_GAMMA]
         nx = np.int64(prm[P_NX])
-        for i in nb.prange(x.shape[0]):
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)  # prange indices are unsigned: keep integer arithmetic signed
             if kind[i] != 1:
                 continue
             xi = x[i, 0]
@@ -147,7 +150,8 @@ def make_passes(features: Features):
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         nx = np.int64(prm[P_NX])
         eta2 = 0.01 * h * h
-        for i in nb.prange(x.shape[0]):
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)
             if kind[i] != 0:
                 continue
             xi = x[i, 0]
@@ -155,6 +159,7 @@ def make_passes(features: Features):
             vix = v[i, 0]
             viy = v[i, 1]
             rhoi = rho[i]
+            inv_rhoi = 1.0 / rhoi
             pi_ = p[i]
             ci_ = c[i]
             mi = m[i]
@@ -218,16 +223,17 @@ def make_passes(features: Features):
                         dn = u_star + (vbx * ex + vby * ey)  # u* - vbar . n
                         vsx = vbx - dn * ex
                         vsy = vby - dn * ey
-                    vol_j = mj / rhoj
+                    inv_rhoj = 1.0 / rhoj
+                    vol_j = mj * inv_rhoj
                     s_rho += vol_j * ((vix - vsx) * gradx + (viy - vsy) * grady)
-                    fp = -2.0 * mj * p_star / (rhoi * rhoj)
+                    fp = -2.0 * vol_j * p_star * inv_rhoi
                     if USE_AV:
                         vxx = (vix - vjx) * dx + (viy - vjy) * dy
                         fp -= mj * monaghan_viscosity(vxx, r2, h, 0.5 * (ci_ + cj), rho_bar, alpha, beta)
                     s_ax += fp * gradx
                     s_ay += fp * grady
                     if USE_VISC:
-                        fv = mj * 2.0 * mu / (rhoi * rhoj) * fw * r2 / (r2 + eta2)
+                        fv = 2.0 * mu * vol_j * inv_rhoi * fw * r2 / (r2 + eta2)
                         s_ax += fv * (vix - vjx)
                         s_ay += fv * (viy - vjy)
                     if kj == 0:
@@ -252,7 +258,8 @@ def make_passes(features: Features):
         sees the old densities."""
         h, a_d, s2, w0 = prm[P_H], prm[P_AD], prm[P_SUPPORT2], prm[P_W0]
         nx = np.int64(prm[P_NX])
-        for i in nb.prange(x.shape[0]):
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)
             if kind[i] != 0:
                 out[i] = rho[i]
                 continue

@@ -22,7 +22,7 @@ from .integrate import (
     make_integrator,
 )
 from .kernels import SUPPORT, wendland_c2_constant
-from .output import RunFile, load_checkpoint, save_checkpoint
+from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .passes import (
     DUMMY, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
     P_NX, P_RHO0, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES, Features, make_passes,
@@ -409,7 +409,8 @@ class Simulation:
             self.run_file.close()
 
     def _last_frame_time(self):
-        return self.run_file.last_time if hasattr(self.run_file, "last_time") else -1.0
+        frames = list_frames(self.run_path)
+        return frames[-1][1] if frames else -1.0
 
     # -------------------------------------------------------------- failures and signals
 

@@ -1,0 +1,246 @@
+"""Command-line interface: `sphnb run | resume | check | info`.
+
+Every expected failure ends with one line on stderr and a non-zero status:
+2 for bad input (case file, checkpoint, output directory), 3 for a run that
+went unstable, 130 for an interrupt (after writing a checkpoint).
+"""
+import math
+import sys
+import time
+from pathlib import Path
+
+import click
+
+from . import __version__
+
+EXIT_BAD_INPUT, EXIT_UNSTABLE, EXIT_INTERRUPTED = 2, 3, 130
+
+
+def _fail(message, code):
+    click.echo(f"sphnb: error: {message}", err=True)
+    sys.exit(code)
+
+
+def _set_threads(threads):
+    if threads is None:
+        return
+    import numba
+
+    limit = numba.config.NUMBA_NUM_THREADS
+    if not 1 <= threads <= limit:
+        _fail(f"--threads {threads}: allowed 1 to {limit} on this machine", EXIT_BAD_INPUT)
+    numba.set_num_threads(threads)
+
+
+def _format_seconds(s):
+    if not math.isfinite(s):
+        return "--:--"
+    s = int(round(s))
+    return f"{s // 3600}:{s // 60 % 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60:02d}:{s % 60:02d}"
+
+
+class ProgressDisplay:
+    """A live status line on a terminal; a log line every `log_every` seconds otherwise."""
+
+    def __init__(self, quiet=False, stream=None, log_every=10.0):
+        self.stream = stream or sys.stderr
+        self.quiet = quiet
+        self.tty = self.stream.isatty()
+        self.log_every = log_every
+        self.last = -math.inf
+
+    def __call__(self, pr):
+        if self.quiet:
+            return
+        now = time.monotonic()
+        rate = (pr.t - self._t0) / pr.wall_s if pr.wall_s > 0 and hasattr(self, "_t0") else 0.0
+        if not hasattr(self, "_t0"):
+            self._t0 = pr.t
+        eta = (pr.t_end - pr.t) / rate if rate > 0 else math.inf
+        text = (f"t = {pr.t:8.4f} / {pr.t_end:g} s  step {pr.step:7d}  dt {pr.dt:.2e} s  "
+                f"{pr.steps_per_s:6.0f} steps/s  elapsed {_format_seconds(pr.wall_s)}  ETA {_format_seconds(eta)}")
+        if self.tty:
+            self.stream.write("\r" + text)
+            self.stream.flush()
+        elif now - self.last >= self.log_every or pr.t >= pr.t_end:
+            self.stream.write(text + "\n")
+            self.stream.flush()
+            self.last = now
+
+    def finish(self):
+        if self.tty and not self.quiet:
+            self.stream.write("\n")
+            self.stream.flush()
+
+
+def _execute(sim, end_time, quiet, overwrite=False):
+    """Run a prepared simulation, mapping every expected failure to one line."""
+    from .output import CheckpointError, OutputError
+    from .solver import ConfigurationError, SimulationError
+
+    display = ProgressDisplay(quiet=quiet)
+    try:
+        result = sim.run(t_end=end_time, progress=display, overwrite=overwrite)
+    except (OutputError, CheckpointError, ConfigurationError) as err:
+        display.finish()
+        _fail(str(err), EXIT_BAD_INPUT)
+    except SimulationError as err:
+        display.finish()
+        _fail(str(err), EXIT_UNSTABLE)
+    except KeyboardInterrupt as err:
+        display.finish()
+        what = str(err) or "SIGINT"
+        _fail(f"interrupted by {what} at step {sim.state.step}, t = {sim.state.t:.6g} s; checkpoint written: "
+              f"continue with `sphnb resume {sim.checkpoint_path}`", EXIT_INTERRUPTED)
+    display.finish()
+    if not quiet:
+        click.echo(f"finished t = {result.t:g} s in {result.step} steps, {result.wall_s:.1f} s wall "
+                   f"({result.steps_per_s:.0f} steps/s); frames: {sim.run_path}; "
+                   f"ParaView: {sim.run_path.with_suffix('.xdmf')}; checkpoint: {sim.checkpoint_path}")
+
+
+def _load(case_path, overrides):
+    from .case import CaseError, load_case
+
+    try:
+        return load_case(case_path, overrides=overrides)
+    except CaseError as err:
+        _fail(str(err), EXIT_BAD_INPUT)
+
+
+def _simulation(case, out):
+    from .solver import ConfigurationError, Simulation
+
+    try:
+        return Simulation.from_case(case, out_dir=out)
+    except (ConfigurationError, ValueError) as err:
+        _fail(str(err), EXIT_BAD_INPUT)
+
+
+@click.group(context_settings={"help_option_names": ["-h", "--help"]})
+@click.version_option(__version__, prog_name="sphnb")
+def main():
+    """sphnb: weakly compressible SPH for free-surface flows (Numba).
+
+    Describe a scene in a TOML case file, run it, resume it from its
+    checkpoint, and open the HDF5/XDMF output in ParaView or h5py.
+    """
+
+
+@main.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.option("--out", type=click.Path(file_okay=False), help="Output directory (default: output.directory, or runs/<name>).")
+@click.option("--end-time", type=float, help="Stop at this simulated time (s) instead of time.end.")
+@click.option("--threads", type=int, help="Number of numba threads.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a case value, e.g. --set physics.alpha=0.01 (repeatable).")
+@click.option("--overwrite", is_flag=True, help="Replace an existing run in the output directory.")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
+    """Run the case described by CASE_FILE."""
+    _set_threads(threads)
+    case = _load(case_file, overrides)
+    if end_time is not None and not end_time > 0:
+        _fail(f"--end-time {end_time}: must be positive", EXIT_BAD_INPUT)
+    sim = _simulation(case, out)
+    if not quiet:
+        click.echo(f"{case.name}: {sim.scene.n_fluid} fluid + {sim.scene.n_wall} wall particles, h = {case.h:.6g} m, "
+                   f"c0 = {case.physics.c0:.4g} m/s, ~{sim.expected_steps(end_time)} steps to "
+                   f"t = {end_time or case.time.end:g} s; output in {sim.out_dir}")
+    _execute(sim, end_time, quiet, overwrite=overwrite)
+
+
+@main.command()
+@click.argument("checkpoint", type=click.Path(dir_okay=False))
+@click.option("--end-time", type=float, help="Continue to this simulated time (s) instead of the case's end.")
+@click.option("--threads", type=int, help="Number of numba threads (use the original count for bit-identical results).")
+@click.option("--quiet", "-q", is_flag=True, help="No progress display.")
+def resume(checkpoint, end_time, threads, quiet):
+    """Continue a run from its CHECKPOINT file."""
+    from .case import CaseError
+    from .output import CheckpointError, OutputError
+    from .solver import Simulation, SimulationError
+
+    _set_threads(threads)
+    try:
+        sim = Simulation.from_checkpoint(checkpoint)
+    except (CheckpointError, CaseError, OutputError, SimulationError) as err:
+        _fail(str(err), EXIT_BAD_INPUT)
+    t_end = end_time if end_time is not None else sim.case.time.end
+    if t_end <= sim.state.t:
+        _fail(f"{checkpoint}: the run is already at t = {sim.state.t:g} s (end {t_end:g} s): "
+              f"pass a later --end-time to go further", EXIT_BAD_INPUT)
+    if not quiet:
+        click.echo(f"{sim.case.name}: resuming at t = {sim.state.t:g} s, step {sim.state.step}, to t = {t_end:g} s")
+    _execute(sim, t_end, quiet)
+
+
+@main.command()
+@click.argument("case_file", type=click.Path(dir_okay=False))
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a case value (repeatable).")
+def check(case_file, overrides):
+    """Validate CASE_FILE and print what a run would do."""
+    case = _load(case_file, overrides)
+    sim = _simulation(case, None)
+    sc = sim.scene
+    limits = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items() if math.isfinite(v))
+    dt = case.time.dt or sim.stable_dt()
+    lines = [
+        f"case          {case.name}: {case.description}" if case.description else f"case          {case.name}",
+        f"particles     {sc.n_fluid} fluid, {sc.n_wall} wall ({case.tank.wall}, {sc.wall_layers} layer(s)), {sc.n} total",
+        f"fluid area    {sc.n_fluid * case.particle_area:.6g} m^2 from the lattice",
+        f"lattice       {case.lattice.kind}, spacing {case.lattice.spacing:g} m, nearest neighbour {case.nearest_spacing:.6g} m",
+        f"smoothing     h = {case.h:.9g} m (h/dx = {case.h / case.nearest_spacing:.3f}), support {2 * case.h:.6g} m",
+        f"sound speed   c0 = {case.physics.c0:.6g} m/s ({'10 x reference speed ' + format(case.reference_speed, '.4g') + ' m/s' if case.physics.c0_auto else 'given'})",
+        f"scheme        {case.physics.scheme}, alpha {case.physics.alpha:g}, xsph {case.physics.xsph:g}, Shepard every {case.physics.shepard_interval} steps",
+        f"surface tens. sigma = {case.physics.surface_tension:g} N/m -> pair strength s = {sim.st_strength:.6g} ({case.physics.surface_tension_calibration})" if case.physics.surface_tension else "surface tens. off",
+        f"time step     {'fixed' if case.time.dt else 'adaptive, initially'} {dt:.4g} s; limits: {limits}",
+        f"steps         about {sim.expected_steps()} to t = {case.time.end:g} s",
+        f"output        {sim.out_dir}: {len(case.output.times)} listed frame times" + (f", every {case.output.interval:g} s" if case.output.interval else ""),
+    ]
+    click.echo("\n".join(lines))
+
+
+@main.command()
+@click.argument("file", type=click.Path(dir_okay=False))
+def info(file):
+    """Summarise a run file (.h5) or a checkpoint."""
+    import h5py
+
+    from .output import CheckpointError, OutputError, list_frames, load_checkpoint, read_run_attrs
+
+    path = Path(file)
+    if not path.exists():
+        _fail(f"{file}: no such file", EXIT_BAD_INPUT)
+    try:
+        with h5py.File(path, "r") as f:
+            fmt = f.attrs.get("format", "")
+    except OSError as err:
+        _fail(f"{file}: not a readable HDF5 file ({str(err).splitlines()[0]})", EXIT_BAD_INPUT)
+    try:
+        if fmt == "sphnb-run":
+            attrs = read_run_attrs(path)
+            frames = list_frames(path)
+            click.echo(f"run file      {path} (format {attrs.get('format_version')})")
+            click.echo(f"particles     {attrs.get('n_particles')} ({attrs.get('n_fluid')} fluid), dimension {attrs.get('dimension')}")
+            click.echo(f"written by    sphnb {attrs.get('sphnb_version')}, numba {attrs.get('numba_version')}, "
+                       f"numpy {attrs.get('numpy_version')}, {attrs.get('threads')} thread(s)")
+            if frames:
+                click.echo(f"frames        {len(frames)}: t = {frames[0][1]:g} ... {frames[-1][1]:g} s (steps {frames[0][2]} ... {frames[-1][2]})")
+            else:
+                click.echo("frames        none")
+        elif fmt == "sphnb-checkpoint":
+            arrays, attrs = load_checkpoint(path)
+            n = len(arrays["kind"])
+            click.echo(f"checkpoint    {path} (verified checksum)")
+            click.echo(f"state         t = {attrs['t']:.6g} s, step {attrs['step']}, {n} particles")
+            click.echo(f"run file      {path.parent / attrs.get('run_file', '?')}")
+            click.echo(f"written by    sphnb {attrs.get('sphnb_version')}, {attrs.get('threads')} thread(s)")
+        else:
+            _fail(f"{file}: not an sphnb run file or checkpoint", EXIT_BAD_INPUT)
+    except (OutputError, CheckpointError) as err:
+        _fail(str(err), EXIT_BAD_INPUT)
+
+
+if __name__ == "__main__":
+    main()
