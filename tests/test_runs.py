@@ -1,0 +1,163 @@
+"""Short runs that assert physics: conservation, free fall, hydrostatics, resume, failure handling."""
+import math
+
+import numpy as np
+import pytest
+
+from sphnb.case import parse_case
+from sphnb.output import list_frames, load_checkpoint, read_frame
+from sphnb.solver import Simulation, SimulationError
+
+from conftest import COARSE_SPLASH, CONFIGS, case_from, same_state
+
+G = 9.81
+
+
+def run(case, tmp_path, t_end=None, name="run"):
+    sim = Simulation.from_case(case, out_dir=tmp_path / name)
+    sim.run(t_end=t_end)
+    return sim
+
+
+BLOB = """
+[case]
+name = "blob"
+[tank]
+width = 1.0
+height = 1.0
+[lattice]
+kind = "square"
+spacing = 0.02
+[smoothing]
+ratio = 1.5
+[[fluid]]
+lower = [0.3, 0.3]
+upper = [0.7, 0.7]
+hydrostatic = false
+[physics]
+gravity = [0.0, 0.0]
+c0 = 20.0
+scheme = "{scheme}"
+alpha = 0.05
+beta = 0.1
+viscosity = 0.01
+surface_tension = 0.5
+xsph = 0.5
+shepard_interval = 7
+[time]
+end = 0.02
+[output]
+energy = true
+"""
+
+
+@pytest.mark.parametrize("scheme", ["riemann-limited", "riemann", "classic"])
+def test_linear_momentum_is_conserved_without_walls_and_gravity(scheme, tmp_path):
+    """A free blob with random velocities: every pair term is antisymmetric, so
+    sum m dv/dt = 0 and the total momentum stays constant to round-off."""
+    case = parse_case(BLOB.format(scheme=scheme))
+    sim = Simulation.from_case(case, out_dir=tmp_path)
+    s = sim.state
+    fluid = s.kind == 0
+    rng = np.random.default_rng(3)
+    s.v[fluid] = rng.normal(0.0, 0.5, (fluid.sum(), 2))
+    s.x[fluid] += rng.uniform(-0.002, 0.002, (fluid.sum(), 2))
+    sim.initialise()  # sorts the arrays into cell order
+    fluid = s.kind == 0
+    m = s.m[fluid][:, None]
+    force = np.sum(m * s.acc[fluid], axis=0)
+    scale = np.sum(np.abs(m * s.acc[fluid]))
+    assert scale > 0
+    assert np.all(np.abs(force) < 1e-12 * scale)
+    p0 = np.sum(m * s.v[fluid], axis=0)
+    sim.open_output(overwrite=True)
+    sim.advance(0.02, 10**6)
+    sim.run_file.close()
+    fluid = s.kind == 0
+    p1 = np.sum(s.m[fluid][:, None] * s.v[fluid], axis=0)
+    assert np.allclose(p1, p0, rtol=0, atol=1e-12 * np.sum(s.m[fluid] * np.abs(s.v[fluid]).sum(1)))
+
+
+def test_droplet_centroid_falls_freely_until_contact(coarse_splash, tmp_path):
+    """Before contact (t < 0.3723 s) the droplet centroid follows 1.84 - g t^2/2."""
+    sim = run(coarse_splash, tmp_path, t_end=0.3316)
+    frames = list_frames(sim.run_path)
+    assert any(abs(t - 0.331507) < 1e-12 for _, t, _ in frames)
+    first = read_frame(sim.run_path, 0)
+    drop = first["x"][:, 1] > 1.5
+    drop &= first["kind"] == 0
+    spacing = coarse_splash.lattice.spacing
+    y0 = np.average(first["x"][drop, 1], weights=first["m"][drop])
+    assert y0 == pytest.approx(1.84, abs=1e-12)
+    for name, t, _ in frames:
+        f = read_frame(sim.run_path, name)
+        y = np.average(f["x"][drop, 1], weights=f["m"][drop])
+        assert abs(y - (1.84 - 0.5 * G * t * t)) < 1e-3 * spacing, (t, y)
+    # the pool stayed at rest meanwhile
+    last = read_frame(sim.run_path, -1)
+    pool = (last["kind"] == 0) & ~drop
+    assert np.max(np.abs(last["v"][pool])) < 0.05
+
+
+def test_hydrostatic_pressure(tmp_path):
+    """After settling, interior pressure matches rho0 g (H - y) (physics.md).
+
+    Measured at this resolution (dx = 0.02 m, t = 1 s): mean error 0.71 %, max
+    3.5 % of rho0 g H, largest in the bottom rows (+2 %, partly the fluid's
+    own compression, rho about 1.01 rho0 there, which rho0 g (H - y) ignores)."""
+    case = case_from("hydrostatic", "time.end=1.0")
+    sim = run(case, tmp_path)
+    f = read_frame(sim.run_path, -1)
+    fluid = f["kind"] == 0
+    x, p = f["x"][fluid], f["p"][fluid]
+    area = np.sum(f["m"][fluid] / f["rho"][fluid])
+    depth = area / case.tank.width  # free-surface height from the fluid area
+    rho0g = case.physics.rho0 * G
+    exact = rho0g * (depth - x[:, 1])
+    interior = (x[:, 1] < depth - 2 * case.h) & (x[:, 0] > 2 * case.h) & (x[:, 0] < case.tank.width - 2 * case.h)
+    err = np.abs(p[interior] - exact[interior]) / (rho0g * depth)
+    assert np.mean(err) < 0.01
+    assert np.max(err) < 0.04
+    assert np.max(np.abs(f["v"][fluid])) < 0.1
+    assert np.all((x[:, 0] > 0) & (x[:, 0] < case.tank.width) & (x[:, 1] > 0))
+
+
+def test_resume_is_bit_identical(coarse_splash, tmp_path):
+    """Run to 0.03 s in one go, and in two parts through a checkpoint at 0.01 s."""
+    case = case_from("splash", *COARSE_SPLASH, "output.checkpoint_interval=0.01", "output.times=[]")
+    whole = run(case, tmp_path, t_end=0.03, name="whole")
+    part = Simulation.from_case(case, out_dir=tmp_path / "part")
+    part.run(t_end=0.01)
+    resumed = Simulation.from_checkpoint(part.checkpoint_path)
+    assert resumed.state.t == pytest.approx(0.01)
+    resumed.run(t_end=0.03)
+    a, _ = load_checkpoint(whole.checkpoint_path)
+    b, attrs = load_checkpoint(part.checkpoint_path)
+    assert attrs["t"] == pytest.approx(0.03)
+    assert same_state(a, b)
+    # the resumed run file continues the same frame sequence
+    assert [t for _, t, _ in list_frames(part.run_path)][-1] == pytest.approx(0.03)
+
+
+def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path):
+    """A far too low sound speed compresses the fluid beyond the sane bounds."""
+    case = case_from("splash", *COARSE_SPLASH, "physics.c0=1.5", "output.checkpoint_interval=0.05", "output.times=[]")
+    sim = Simulation.from_case(case, out_dir=tmp_path)
+    with pytest.raises(SimulationError) as err:
+        sim.run(t_end=1.0)
+    msg = str(err.value)
+    assert "\n" not in msg
+    assert "run stopped at step" in msg and "particle id" in msg
+    assert sim.checkpoint_path.exists() or "checkpoint" not in msg
+    frames = list_frames(sim.run_path)
+    assert frames and frames[0][1] == 0.0
+
+
+@pytest.mark.parametrize("config", sorted(p.stem for p in CONFIGS.glob("*.toml")))
+def test_every_shipped_config_runs(config, tmp_path):
+    case = case_from(config, "time.max_steps=5")
+    sim = run(case, tmp_path)
+    assert sim.state.step == 5
+    d = sim.diagnostics()
+    assert math.isfinite(d["total_energy"])
+    assert d["max_density_ratio"] < 1.05
