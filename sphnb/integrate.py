@@ -228,4 +228,5 @@ def make_integrator(passes):
     it.advance = advance
     it.initialise = initialise
     it.choose_dt = choose_dt
+    it.passes = passes
     return it

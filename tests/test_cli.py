@@ -1,0 +1,167 @@
+"""The command line: bad input gives one line and exit status 2, never a traceback;
+interrupts and kills lose nothing past the last checkpoint."""
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from sphnb.cli import main
+from sphnb.output import load_checkpoint
+
+from conftest import COARSE_SPLASH, CONFIGS, same_state
+
+SPLASH = str(CONFIGS / "splash.toml")
+COARSE = [a for o in COARSE_SPLASH for a in ("--set", o)]
+
+
+def invoke(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def assert_one_line_error(result, code, *words):
+    assert result.exit_code == code, result.output
+    lines = [l for l in result.output.splitlines() if l.strip()]
+    errors = [l for l in lines if l.startswith("sphnb: error:")]
+    assert len(errors) == 1, result.output
+    assert "Traceback" not in result.output
+    for w in words:
+        assert w in errors[0], errors[0]
+    return errors[0]
+
+
+def write(tmp_path, text, name="case.toml"):
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+GOOD = (CONFIGS / "splash.toml").read_text()
+
+
+@pytest.mark.parametrize(
+    "mutate,words",
+    [
+        (lambda t: t.replace("width = 2.0", "width = 2.0 =", 1), ["TOML syntax error", "line"]),
+        (lambda t: t.replace("alpha = 0.02", "alpah = 0.02"), ["alpah", "alpha"]),
+        (lambda t: t.replace("alpha = 0.02", 'alpha = "small"'), ["physics.alpha", "number"]),
+        (lambda t: t.replace("xsph = 0.5", "xsph = 3.0"), ["physics.xsph", "range"]),
+        (lambda t: t.replace('kind = "staggered"', 'kind = "hexagonal"'), ["lattice.kind", "staggered"]),
+        (lambda t: t.replace("centre = [1.0, 1.84]", "centre = [1.0, 1.95]"), ["droplet"]),
+        (lambda t: t.replace("centre = [1.0, 1.84]", "centre = [1.0, 1.1]"), ["droplet", "fluid"]),
+        (lambda t: t.replace("radius = 0.16", "radius = 0.01"), ["droplet", "spacing"]),
+        (lambda t: t.replace("end = 3.5", "end = 3.5\ndt = 0.001"), ["time.dt", "stable"]),
+        (lambda t: t.replace("width = 2.0\n", ""), ["tank.width"]),
+    ],
+    ids=["syntax", "unknown-key", "type", "range", "choice", "outside-tank", "overlap", "too-small", "unstable-dt", "missing"],
+)
+def test_bad_case_files_give_one_line(tmp_path, mutate, words):
+    case = write(tmp_path, mutate(GOOD))
+    assert_one_line_error(invoke("run", case, "--out", tmp_path / "out"), 2, *words)
+    assert_one_line_error(invoke("check", case), 2, *words)
+    assert not (tmp_path / "out" / "splash.h5").exists()
+
+
+def test_bad_options_and_files(tmp_path):
+    assert_one_line_error(invoke("run", tmp_path / "nope.toml"), 2, "nope.toml")
+    assert_one_line_error(invoke("run", SPLASH, "--set", "physics.alpah=1"), 2, "alpah", "alpha")
+    assert_one_line_error(invoke("run", SPLASH, "--threads", "999"), 2, "--threads")
+    garbage = write(tmp_path, "not hdf5 at all", "checkpoint.h5")
+    assert_one_line_error(invoke("resume", garbage), 2, "checkpoint.h5")
+    assert_one_line_error(invoke("info", garbage), 2, "checkpoint.h5")
+
+
+def test_check_prints_the_plan():
+    r = invoke("check", SPLASH)
+    assert r.exit_code == 0, r.output
+    assert "10401 fluid" in r.output and "c0 = 36.5262" in r.output and "steps" in r.output
+
+
+def test_run_resume_info_and_refusals(tmp_path):
+    out = tmp_path / "run"
+    r = invoke("run", SPLASH, *COARSE, "--out", out, "--end-time", "0.01", "--quiet")
+    assert r.exit_code == 0, r.output
+    ck = out / "checkpoint.h5"
+    assert (out / "splash.h5").exists() and (out / "splash.xdmf").exists() and ck.exists()
+    # a second run into the same directory is refused, nothing is touched
+    before = ck.read_bytes()
+    assert_one_line_error(invoke("run", SPLASH, *COARSE, "--out", out, "--end-time", "0.01"), 2, "--overwrite")
+    assert ck.read_bytes() == before
+    r = invoke("info", ck)
+    assert r.exit_code == 0 and "t = 0.01" in r.output
+    r = invoke("info", out / "splash.h5")
+    assert r.exit_code == 0 and "frames        2" in r.output
+    # resuming a finished run needs a later end time
+    assert_one_line_error(invoke("resume", ck, "--end-time", "0.005"), 2, "already at")
+    r = invoke("resume", ck, "--end-time", "0.02", "--quiet")
+    assert r.exit_code == 0, r.output
+    # a run file is not a checkpoint; a truncated checkpoint is refused
+    assert_one_line_error(invoke("resume", out / "splash.h5"), 2, "run file")
+    data = ck.read_bytes()
+    (tmp_path / "cut.h5").write_bytes(data[: len(data) // 2])
+    assert_one_line_error(invoke("resume", tmp_path / "cut.h5"), 2, "cut.h5")
+
+
+def test_unstable_run_exits_3(tmp_path):
+    r = invoke("run", SPLASH, *COARSE, "--set", "physics.c0=1.5", "--out", tmp_path, "--end-time", "1.0", "--quiet")
+    assert_one_line_error(r, 3, "run stopped at step", "particle id")
+
+
+def _sphnb(*args, **kw):
+    return subprocess.Popen([sys.executable, "-m", "sphnb.cli", *map(str, args)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, **kw)
+
+
+def _wait_for(path, proc, timeout=120):
+    t0 = time.time()
+    while not path.exists():
+        if proc.poll() is not None or time.time() - t0 > timeout:
+            raise AssertionError(f"{path} never appeared: {proc.communicate()}")
+        time.sleep(0.05)
+
+
+def test_sigint_and_sigkill_then_resume_match_an_uninterrupted_run(tmp_path):
+    """SIGINT writes a checkpoint and exits 130; SIGKILL keeps the last checkpoint;
+    resuming either gives the same final state, bit for bit, as one clean run."""
+    common = [*COARSE, "--set", "output.checkpoint_interval=0.01", "--set", "output.times=[]",
+              "--end-time", "0.2", "--threads", "2", "--quiet"]
+    clean = _sphnb("run", SPLASH, *common, "--out", tmp_path / "clean")
+    assert clean.wait(300) == 0, clean.communicate()
+    reference, _ = load_checkpoint(tmp_path / "clean" / "checkpoint.h5")
+
+    # SIGINT in the middle
+    out = tmp_path / "int"
+    p = _sphnb("run", SPLASH, *common, "--out", out)
+    _wait_for(out / "checkpoint.h5", p)
+    p.send_signal(signal.SIGINT)
+    _, err = p.communicate(timeout=120)
+    if p.returncode == 130:
+        assert "interrupted by SIGINT" in err and "Traceback" not in err
+        r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.2", "--quiet")
+        assert r.wait(300) == 0, r.communicate()
+    else:  # the run had already finished
+        assert p.returncode == 0, err
+    state, attrs = load_checkpoint(out / "checkpoint.h5")
+    assert attrs["t"] == pytest.approx(0.2) and same_state(state, reference)
+
+    # SIGKILL in the middle: the checkpoint on disk is always a complete one
+    out = tmp_path / "kill"
+    p = _sphnb("run", SPLASH, *common, "--out", out)
+    _wait_for(out / "checkpoint.h5", p)
+    time.sleep(0.2)
+    p.send_signal(signal.SIGKILL)
+    p.communicate()
+    _, attrs = load_checkpoint(out / "checkpoint.h5")
+    assert attrs["t"] < 0.2, "the kill came after the run had finished"
+    r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.2", "--quiet")
+    assert r.wait(300) == 0, r.communicate()
+    state, _ = load_checkpoint(out / "checkpoint.h5")
+    from sphnb.output import list_frames
+    times = [t for _, t, _ in list_frames(out / "splash.h5")]
+    assert times == sorted(times) and times[-1] == pytest.approx(0.2)
+    assert same_state(state, reference)
