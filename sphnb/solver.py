@@ -120,6 +120,10 @@ _COMPILED = {}
 def compiled_integrator(features):
     """Passes and integrator for a feature set, compiled once per process (and cached on disk)."""
     if features not in _COMPILED:
+        # Start numba's threading layer first: a freshly compiled caller of parallel
+        # functions loaded from the cache needs its symbols, and would otherwise
+        # abort with "LLVM ERROR: Symbol not found: allocate_sched".
+        nb.get_num_threads()
         _COMPILED[features] = make_integrator(make_passes(features))
     return _COMPILED[features]
 
