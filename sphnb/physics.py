@@ -8,6 +8,7 @@ term costs nothing at run time.
 import math
 
 import numba as nb
+import numpy as np
 
 jit = nb.njit(inline="always", cache=True, error_model="numpy")
 
@@ -109,6 +110,28 @@ def morris_viscosity_factor(m_j, mu_i, mu_j, rho_i, rho_j, x_dot_gradw, r2, h):
 # ---------------------------------------------------------------- surface tension
 
 
+def _cosine_polynomial(degree=18):
+    """Monomial coefficients in t = 2q - 1 of cos(1.5 pi q) on 0 <= q <= 1 (Chebyshev
+    interpolation; max error 3e-15). A polynomial costs a few fused multiply-adds
+    where a libm cosine, evaluated speculatively for every candidate pair by the
+    compiled loop, cost a third of the pair pass (performance.md)."""
+    cheb = np.polynomial.chebyshev.chebinterpolate(lambda t: np.cos(0.75 * np.pi * (t + 1.0)), degree)
+    return tuple(float(c) for c in np.polynomial.chebyshev.cheb2poly(cheb)[::-1])
+
+
+_COS15PI = _cosine_polynomial()
+
+
+@jit
+def cos_three_half_pi(q):
+    """cos(1.5 pi q) for 0 <= q <= 1, by Horner's rule on _COS15PI."""
+    t = 2.0 * q - 1.0
+    acc = 0.0
+    for c in _COS15PI:
+        acc = acc * t + c
+    return acc
+
+
 @jit
 def pair_surface_force(r, range_r, strength):
     """Magnitude of the pairwise force along e_ij (Tartakovsky & Meakin 2005).
@@ -118,7 +141,7 @@ def pair_surface_force(r, range_r, strength):
     """
     if r >= range_r:
         return 0.0
-    return strength * math.cos(1.5 * math.pi * r / range_r)
+    return strength * cos_three_half_pi(r / range_r)
 
 
 def pair_surface_potential(r, range_r, strength):

@@ -72,3 +72,14 @@ def test_reduction_to_classic_wcsph():
     assert cont == pytest.approx(rho_i * (m_j / rho_j) * (vi - vj) @ grad)
     mom = -2 * m_j * p_star / (rho_i * rho_j) * grad
     assert np.allclose(mom, -m_j * (p_i + p_j) / (rho_i * rho_j) * grad)
+
+
+def test_surface_force_polynomial_matches_the_cosine():
+    """The pair force evaluates cos(1.5 pi r/R) by a Chebyshev polynomial (physics.py)."""
+    import math
+
+    from sphnb.physics import pair_surface_force
+
+    for r in np.linspace(0.0, 0.999, 500):
+        assert pair_surface_force(r, 1.0, 2.0) == pytest.approx(2.0 * math.cos(1.5 * math.pi * r), abs=1e-14)
+    assert pair_surface_force(1.0, 1.0, 2.0) == 0.0
