@@ -63,7 +63,7 @@ def phase_times(sim, repeat):
     """Time of each compiled phase on the current state (ms per call)."""
     it, s, w = sim.integrator, sim.state, sim.state.work
     passes = it.passes
-    args = (s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], sim.prm, s.acc, s.drho, s.xsph)
+    args = (s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], sim.prm, s.acc, s.drho, s.xsph, w["nbr"])
     out = {
         "neighbour grid (bin, sort, reorder)": median_ms(lambda: it.initialise(*sim._args(), sim.ctl), repeat),
         "equation of state": median_ms(lambda: passes.equation_of_state(s.rho, s.kind, sim.prm, w["p"], w["c"]), repeat),

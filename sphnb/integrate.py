@@ -70,13 +70,13 @@ def make_integrator(passes):
         return -1
 
     @nb.njit(cache=True)
-    def evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph):
+    def evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr):
         """Rates at the current (sorted) state: EOS, wall state, fused pair loop."""
         equation_of_state(rho, kind, prm, p, c)
         if WALL == 1:
             dummy_wall_state(x, rho, p, kind, cell, cell_start, prm)
             wall_sound_speed(rho, kind, prm, c)
-        fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph)
+        fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr)
 
     @nb.njit(cache=True)
     def choose_dt(v, rho, acc, kind, prm, ctl):
@@ -157,7 +157,7 @@ def make_integrator(passes):
 
     @nb.njit(cache=True)
     def advance(x, v, rho, m, kind, pid, acc, drho, xsph, vh, rhoh, p, c, cell_of, cell, order, cell_start,
-                tmp2, tmp1, tmp_kind, tmp_pid, prm, ctl, report, t_stop, max_steps):
+                tmp2, tmp1, tmp_kind, tmp_pid, nbr, prm, ctl, report, t_stop, max_steps):
         """Step from report[R_T] towards t_stop; returns a status code (see FAILURES)."""
         n_cells = cell_start.shape[0] - 1
         t = report[R_T]
@@ -189,7 +189,7 @@ def make_integrator(passes):
                 status = FAIL_DOMAIN
                 break
             kick(v, rho, acc, drho, kind, vh, rhoh, dt)  # predicted state
-            evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph)
+            evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr)
             kick(v, rho, acc, drho, kind, vh, rhoh, dt)  # corrected state
             t += dt
             step += 1
@@ -207,7 +207,7 @@ def make_integrator(passes):
 
     @nb.njit(cache=True)
     def initialise(x, v, rho, m, kind, pid, acc, drho, xsph, vh, rhoh, p, c, cell_of, cell, order, cell_start,
-                   tmp2, tmp1, tmp_kind, tmp_pid, prm, ctl):
+                   tmp2, tmp1, tmp_kind, tmp_pid, nbr, prm, ctl):
         """Sort and evaluate the rates of a fresh or resumed state; -1 or the bad row."""
         n_cells = cell_start.shape[0] - 1
         vh[:, :] = v

@@ -43,6 +43,8 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 (P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
  P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX) = range(19)
 N_PARAMS = 19
+# neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
+LIST_CAPACITY = 256
 
 
 class Features(NamedTuple):
@@ -131,121 +133,178 @@ def make_passes(features: Features, cache=True):
             if kind[i] == 1:
                 c[i] = tait_sound_speed(rho[i], prm[P_RHO0], prm[P_C0], prm[P_GAMMA])
 
+    jit_inline = nb.njit(inline="always", cache=cache, fastmath=FASTMATH, error_model="numpy")
+
+    @jit_inline
+    def pair_sums(i, nbr, count, x, v, rho, p, c, m, kind, prm, sums):
+        """Add the pair terms of fluid particle i over its listed neighbours to `sums`.
+
+        sums = (sum V_j (v_i - v*).gradW, a_x, a_y, F_x, F_y, xsph_x, xsph_y), with
+        (p*, v*) from the pair Riemann problem along n = -e_ij, or pair averages
+        for the classic scheme (physics.md, "Discrete balance equations").
+        Dummy wall neighbours enter with the mirror velocity -v_i. The loop
+        stores nothing to memory, which lets LLVM vectorise it; the surface
+        tension pairs are handled by `surface_sums` over their own list.
+        """
+        h, a_d = prm[P_H], prm[P_AD]
+        alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
+        st_s, st_r = prm[P_ST_S], prm[P_ST_R]
+        lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
+        eta2 = 0.01 * h * h
+        s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
+        xi = x[i, 0]
+        yi = x[i, 1]
+        vix = v[i, 0]
+        viy = v[i, 1]
+        rhoi = rho[i]
+        inv_rhoi = 1.0 / rhoi
+        pi_ = p[i]
+        ci_ = c[i]
+        for k in range(count):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            r2 = dx * dx + dy * dy
+            kj = kind[j]
+            r = np.sqrt(r2)
+            if WALL == 2 and kj == 2:
+                f = lennard_jones_wall(r, lj_r0, lj_d)
+                s_ax += f * dx
+                s_ay += f * dy
+                continue
+            inv_r = 1.0 / r
+            ex = dx * inv_r
+            ey = dy * inv_r
+            if kj == 0:
+                vjx = v[j, 0]
+                vjy = v[j, 1]
+            else:  # dummy wall: mirror velocity 2 v_wall - v_i with v_wall = 0
+                vjx = -vix
+                vjy = -viy
+            rhoj = rho[j]
+            pj = p[j]
+            cj = c[j]
+            mj = m[j]
+            fw = wendland_dw_over_r(r, h, a_d)
+            gradx = fw * dx
+            grady = fw * dy
+            rho_bar = 0.5 * (rhoi + rhoj)
+            if SCHEME == 0:
+                p_star = 0.5 * (pi_ + pj)
+                vsx = 0.5 * (vix + vjx)
+                vsy = 0.5 * (viy + vjy)
+            else:
+                u_l = -(vix * ex + viy * ey)
+                u_r = -(vjx * ex + vjy * ey)
+                if SCHEME == 1:
+                    p_star, u_star = riemann_acoustic(u_l, u_r, pi_, pj, rhoi * ci_, rhoj * cj)
+                else:
+                    p_star, u_star = riemann_limited(u_l, u_r, pi_, pj, rho_bar, 0.5 * (ci_ + cj))
+                # density-weighted pair average, corrected along n = -e_ij
+                wi = rhoi / (rhoi + rhoj)
+                vbx = wi * vix + (1.0 - wi) * vjx
+                vby = wi * viy + (1.0 - wi) * vjy
+                dn = u_star + (vbx * ex + vby * ey)  # u* - vbar . n
+                vsx = vbx - dn * ex
+                vsy = vby - dn * ey
+            vol_j = mj / rhoj
+            s_rho += vol_j * ((vix - vsx) * gradx + (viy - vsy) * grady)
+            fp = -2.0 * vol_j * p_star * inv_rhoi
+            if USE_AV:
+                vxx = (vix - vjx) * dx + (viy - vjy) * dy
+                fp -= mj * monaghan_viscosity(vxx, r2, h, 0.5 * (ci_ + cj), rho_bar, alpha, beta)
+            s_ax += fp * gradx
+            s_ay += fp * grady
+            if USE_VISC:
+                fv = 2.0 * mu * vol_j * inv_rhoi * fw * r2 / (r2 + eta2)
+                s_ax += fv * (vix - vjx)
+                s_ay += fv * (viy - vjy)
+            if USE_XSPH and kj == 0:
+                wx = mj / rho_bar * wendland_w(r, h, a_d)
+                s_xx += wx * (vjx - vix)
+                s_xy += wx * (vjy - viy)
+        return s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy
+
+    @jit_inline
+    def surface_sums(i, nbr, count, st_nbr, x, kind, prm, fx, fy):
+        """Pairwise surface-tension force on fluid particle i, sum_j F_ij (physics.md,
+        "Surface tension"), over the fluid neighbours within the range R: these are
+        first copied to `st_nbr` so the force loop runs only where the force acts."""
+        st_s, st_r = prm[P_ST_S], prm[P_ST_R]
+        st_r2 = st_r * st_r
+        xi = x[i, 0]
+        yi = x[i, 1]
+        n_st = 0
+        for k in range(count):
+            j = nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            st_nbr[n_st] = j
+            n_st += np.int64((dx * dx + dy * dy < st_r2) & (kind[j] == 0))
+        for k in range(n_st):
+            j = st_nbr[k]
+            dx = xi - x[j, 0]
+            dy = yi - x[j, 1]
+            r = np.sqrt(dx * dx + dy * dy)
+            f = pair_surface_force(r, st_r, st_s) / r
+            fx += f * dx
+            fy += f * dy
+        return fx, fy
+
+    @jit_inline
+    def neighbour_chunk(i, nbr, count, st_nbr, x, v, rho, p, c, m, kind, prm, sums):
+        """All pair terms of particle i over one chunk of its neighbour list."""
+        sums = pair_sums(i, nbr, count, x, v, rho, p, c, m, kind, prm, sums)
+        if USE_ST:
+            s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
+            s_fx, s_fy = surface_sums(i, nbr, count, st_nbr, x, kind, prm, s_fx, s_fy)
+            sums = (s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy)
+        return sums
+
     @jit_par
-    def fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph):
+    def fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr):
         """The fused pair loop: continuity, momentum, viscosity, surface tension, XSPH.
 
         Continuity: drho_i/dt = 2 rho_i sum_j V_j (v_i - v*_ij) . grad_i W_ij
         Momentum:   dv_i/dt = -2 sum_j m_j p*_ij/(rho_i rho_j) grad_i W_ij
                               - sum_j m_j Pi_ij grad_i W_ij + g + sum_j F_ij/m_i
-        with (p*, v*) from the pair Riemann problem along n = -e_ij, or pair
-        averages for the classic scheme (physics.md, "Discrete balance equations").
-        Dummy wall neighbours enter with the mirror velocity -v_i.
+        Each thread first lists the candidates inside the support without a
+        branch (a third of the 3 x 3 cell candidates), in its own row of `nbr`,
+        then runs the pair terms over that list: the unpredictable distance
+        test no longer guards the expensive part. A full list is flushed early.
         """
-        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        s2 = prm[P_SUPPORT2]
         gx, gy = prm[P_GX], prm[P_GY]
-        alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
         eps = prm[P_XSPH]
-        st_s, st_r = prm[P_ST_S], prm[P_ST_R]
-        lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         nx = np.int64(prm[P_NX])
-        eta2 = 0.01 * h * h
+        cap = nbr.shape[2]
         for ii in nb.prange(x.shape[0]):
             i = np.int64(ii)
             if kind[i] != 0:
                 continue
+            tid = nb.get_thread_id()
+            lst = nbr[tid, 0]
+            st_lst = nbr[tid, 1]
             xi = x[i, 0]
             yi = x[i, 1]
-            vix = v[i, 0]
-            viy = v[i, 1]
-            rhoi = rho[i]
-            inv_rhoi = 1.0 / rhoi
-            pi_ = p[i]
-            ci_ = c[i]
-            mi = m[i]
-            s_rho = 0.0
-            s_ax = 0.0
-            s_ay = 0.0
-            s_fx = 0.0  # pairwise surface-tension force (N/m in 2-D)
-            s_fy = 0.0
-            s_xx = 0.0
-            s_xy = 0.0
+            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            count = 0
             ci = cell[i]
             for row in range(-1, 2):
                 base = ci + row * nx
                 for j in range(cell_start[base - 1], cell_start[base + 2]):
-                    if j == i:
-                        continue
                     dx = xi - x[j, 0]
                     dy = yi - x[j, 1]
                     r2 = dx * dx + dy * dy
-                    if r2 >= s2:
-                        continue
-                    kj = kind[j]
-                    r = np.sqrt(r2)
-                    if WALL == 2 and kj == 2:
-                        f = lennard_jones_wall(r, lj_r0, lj_d)
-                        s_ax += f * dx
-                        s_ay += f * dy
-                        continue
-                    inv_r = 1.0 / r
-                    ex = dx * inv_r
-                    ey = dy * inv_r
-                    if kj == 0:
-                        vjx = v[j, 0]
-                        vjy = v[j, 1]
-                    else:  # dummy wall: mirror velocity 2 v_wall - v_i with v_wall = 0
-                        vjx = -vix
-                        vjy = -viy
-                    rhoj = rho[j]
-                    pj = p[j]
-                    cj = c[j]
-                    mj = m[j]
-                    fw = wendland_dw_over_r(r, h, a_d)
-                    gradx = fw * dx
-                    grady = fw * dy
-                    rho_bar = 0.5 * (rhoi + rhoj)
-                    if SCHEME == 0:
-                        p_star = 0.5 * (pi_ + pj)
-                        vsx = 0.5 * (vix + vjx)
-                        vsy = 0.5 * (viy + vjy)
-                    else:
-                        u_l = -(vix * ex + viy * ey)
-                        u_r = -(vjx * ex + vjy * ey)
-                        if SCHEME == 1:
-                            p_star, u_star = riemann_acoustic(u_l, u_r, pi_, pj, rhoi * ci_, rhoj * cj)
-                        else:
-                            p_star, u_star = riemann_limited(u_l, u_r, pi_, pj, rho_bar, 0.5 * (ci_ + cj))
-                        # density-weighted pair average, corrected along n = -e_ij
-                        wi = rhoi / (rhoi + rhoj)
-                        vbx = wi * vix + (1.0 - wi) * vjx
-                        vby = wi * viy + (1.0 - wi) * vjy
-                        dn = u_star + (vbx * ex + vby * ey)  # u* - vbar . n
-                        vsx = vbx - dn * ex
-                        vsy = vby - dn * ey
-                    inv_rhoj = 1.0 / rhoj
-                    vol_j = mj * inv_rhoj
-                    s_rho += vol_j * ((vix - vsx) * gradx + (viy - vsy) * grady)
-                    fp = -2.0 * vol_j * p_star * inv_rhoi
-                    if USE_AV:
-                        vxx = (vix - vjx) * dx + (viy - vjy) * dy
-                        fp -= mj * monaghan_viscosity(vxx, r2, h, 0.5 * (ci_ + cj), rho_bar, alpha, beta)
-                    s_ax += fp * gradx
-                    s_ay += fp * grady
-                    if USE_VISC:
-                        fv = 2.0 * mu * vol_j * inv_rhoi * fw * r2 / (r2 + eta2)
-                        s_ax += fv * (vix - vjx)
-                        s_ay += fv * (viy - vjy)
-                    if kj == 0:
-                        if USE_ST:
-                            fs = pair_surface_force(r, st_r, st_s)
-                            s_fx += fs * ex
-                            s_fy += fs * ey
-                        if USE_XSPH:
-                            wx = mj / rho_bar * wendland_w(r, h, a_d)
-                            s_xx += wx * (vjx - vix)
-                            s_xy += wx * (vjy - viy)
-            drho[i] = 2.0 * rhoi * s_rho
+                    lst[count] = j
+                    count += np.int64((r2 < s2) & (r2 > 0.0))  # r2 = 0 only for i itself
+                    if count == cap:
+                        sums = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m, kind, prm, sums)
+                        count = 0
+            s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m,
+                                                                        kind, prm, sums)
+            mi = m[i]
+            drho[i] = 2.0 * rho[i] * s_rho
             acc[i, 0] = s_ax + gx + s_fx / mi
             acc[i, 1] = s_ay + gy + s_fy / mi
             xsph[i, 0] = eps * s_xx

@@ -111,25 +111,33 @@ def morris_viscosity_factor(m_j, mu_i, mu_j, rho_i, rho_j, x_dot_gradw, r2, h):
 
 
 def _cosine_polynomial(degree=18):
-    """Monomial coefficients in t = 2q - 1 of cos(1.5 pi q) on 0 <= q <= 1 (Chebyshev
-    interpolation; max error 3e-15). A polynomial costs a few fused multiply-adds
-    where a libm cosine, evaluated speculatively for every candidate pair by the
-    compiled loop, cost a third of the pair pass (performance.md)."""
+    """Coefficients in t = 2q - 1 of cos(1.5 pi q) on 0 <= q <= 1 (Chebyshev
+    interpolation; max error 3e-15), split into even and odd parts in u = t^2,
+    highest power first. A polynomial costs a few fused multiply-adds where a
+    libm cosine cost several times more in the pair loop (performance.md); the
+    even/odd split halves the length of the dependent multiply-add chain."""
     cheb = np.polynomial.chebyshev.chebinterpolate(lambda t: np.cos(0.75 * np.pi * (t + 1.0)), degree)
-    return tuple(float(c) for c in np.polynomial.chebyshev.cheb2poly(cheb)[::-1])
+    mono = np.polynomial.chebyshev.cheb2poly(cheb)
+    even = tuple(float(c) for c in mono[0::2][::-1])
+    odd = tuple(float(c) for c in mono[1::2][::-1])
+    return even, odd
 
 
-_COS15PI = _cosine_polynomial()
+_COS_EVEN, _COS_ODD = _cosine_polynomial()
 
 
 @jit
 def cos_three_half_pi(q):
-    """cos(1.5 pi q) for 0 <= q <= 1, by Horner's rule on _COS15PI."""
+    """cos(1.5 pi q) for 0 <= q <= 1: E(t^2) + t O(t^2) by Horner's rule, t = 2q - 1."""
     t = 2.0 * q - 1.0
-    acc = 0.0
-    for c in _COS15PI:
-        acc = acc * t + c
-    return acc
+    u = t * t
+    e = 0.0
+    for c in _COS_EVEN:
+        e = e * u + c
+    o = 0.0
+    for c in _COS_ODD:
+        o = o * u + c
+    return e + t * o
 
 
 @jit

@@ -234,7 +234,7 @@ class Simulation:
         s, w = self.state, self.state.work
         return (s.x, s.v, s.rho, s.m, s.kind, s.pid, s.acc, s.drho, s.xsph, w["vh"], w["rhoh"], w["p"], w["c"],
                 w["cell_of"], w["cell"], w["order"], w["cell_start"], w["tmp2"], w["tmp1"], w["tmp_kind"],
-                w["tmp_pid"], self.prm)
+                w["tmp_pid"], w["nbr"], self.prm)
 
     def initialise(self):
         """Sort the particles; for a fresh run also evaluate the initial rates."""
@@ -245,7 +245,7 @@ class Simulation:
         if not self.resumed:
             s, w = self.state, self.state.work
             it.evaluate(s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], self.prm,
-                        s.acc, s.drho, s.xsph)
+                        s.acc, s.drho, s.xsph, w["nbr"])
         self.report[R_T] = self.state.t
         self.report[R_STEP] = self.state.step
 

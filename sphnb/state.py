@@ -6,7 +6,10 @@ continue a run bit-identically is in `CHECKPOINT_ARRAYS` plus `t` and `step`.
 """
 from dataclasses import dataclass, field
 
+import numba as nb
 import numpy as np
+
+from .passes import LIST_CAPACITY
 
 CHECKPOINT_ARRAYS = ("x", "v", "rho", "m", "kind", "pid", "acc", "drho", "xsph")
 
@@ -70,6 +73,7 @@ class State:
             tmp1=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
+            nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, 2, LIST_CAPACITY), np.int64),  # neighbour lists per thread
         )
 
     def checkpoint_arrays(self):

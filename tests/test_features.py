@@ -15,7 +15,7 @@ def compiled_pair_loop(tmp_path, *overrides):
     passes = make_passes(features_for(case), cache=False)  # uncached, so the IR can be inspected
     s, w = sim.state, sim.state.work
     passes.fluid_rates(s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], sim.prm,
-                       s.acc, s.drho, s.xsph)
+                       s.acc, s.drho, s.xsph, w["nbr"])
     ir = "\n".join(passes.fluid_rates.inspect_llvm().values())
     return ir, s.acc.copy(), s.xsph.copy()
 
