@@ -5,7 +5,8 @@
 
 Prints a Markdown table and writes JSON (default benchmarks/results/throughput.json).
 Timings are medians of repeated calls on a state advanced past the start-up, so
-they reflect a running splash, not the initial lattice. Compare ratios within
+they reflect a running splash, not the initial lattice. Phase times are the
+fastest of repeated isolated calls; the total is the mean over the timed steps. Compare ratios within
 one run: the machines are shared and noisy.
 """
 import argparse
@@ -56,7 +57,7 @@ def median_ms(fn, repeat):
         t = time.perf_counter()
         fn()
         times.append(time.perf_counter() - t)
-    return 1e3 * statistics.median(times)
+    return 1e3 * min(times)  # the least disturbed call: the machines are shared
 
 
 def phase_times(sim, repeat):

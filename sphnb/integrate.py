@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from .grid import assign_cells, counting_sort, gather, gather_rows
-from .passes import P_C0, P_GAMMA, P_H, P_RHO0
+from .passes import P_C0, P_GAMMA, P_H, P_RHO0, disk_cached
 
 # status codes returned by `advance`
 REACHED_STOP, STEP_LIMIT = 0, 1
@@ -224,9 +224,10 @@ def make_integrator(passes):
         pass
 
     it = Integrator()
-    it.evaluate = evaluate
-    it.advance = advance
-    it.initialise = initialise
-    it.choose_dt = choose_dt
+    tag = tuple(passes.features)
+    for name, fn in [("sort_particles", sort_particles), ("evaluate", evaluate), ("choose_dt", choose_dt),
+                     ("kick_drift", kick_drift), ("kick", kick), ("health", health), ("advance", advance),
+                     ("initialise", initialise)]:
+        setattr(it, name, disk_cached(fn, f"integrate.{name}:{tag}"))
     it.passes = passes
     return it

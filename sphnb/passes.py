@@ -13,10 +13,13 @@ thread count.
 
 Pair notation (physics.md): x_ij = x_i - x_j, e_ij = x_ij/r, grad_i W_ij = F(r) x_ij.
 """
+import hashlib
+from pathlib import Path
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
+from numba.core.caching import FunctionCache, NullCache
 
 from .kernels import wendland_dw_over_r, wendland_w
 from .physics import (
@@ -45,6 +48,44 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 N_PARAMS = 19
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
+
+
+def _compiled_sources_digest():
+    """SHA-256 of the package sources that compiled code is built from."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for name in ("grid.py", "integrate.py", "kernels.py", "passes.py", "physics.py"):
+        h.update((here / name).read_bytes())
+    return h.hexdigest()[:16]
+
+
+SOURCES_DIGEST = _compiled_sources_digest()
+
+
+class FeatureKeyedCache(FunctionCache):
+    """numba's on-disk cache for factory-made functions, keyed on the feature set.
+
+    numba keys a closure's cache entry on its pickled closure variables. Our
+    closures call other jitted closures, and a pickled dispatcher carries a
+    per-process random UUID, so the default key changed in every process and the
+    passes were recompiled on every run (about 8 s). The key here is the feature
+    tag plus a digest of every source file the compiled code comes from, so a
+    change to any of them still invalidates the entry.
+    """
+
+    def __init__(self, py_func, tag):
+        super().__init__(py_func)
+        self._feature_tag = f"{tag}:{SOURCES_DIGEST}"
+
+    def _index_key(self, sig, codegen):
+        return sig, codegen.magic_tuple(), (self._feature_tag,)
+
+
+def disk_cached(dispatcher, tag):
+    """Attach a FeatureKeyedCache to a dispatcher made with cache=True."""
+    if getattr(dispatcher, "_cache", None) is not None and not isinstance(dispatcher._cache, NullCache):
+        dispatcher._cache = FeatureKeyedCache(dispatcher.py_func, tag)
+    return dispatcher
 
 
 class Features(NamedTuple):
@@ -347,9 +388,9 @@ def make_passes(features: Features, cache=True):
 
     ns = Passes()
     ns.features = features
-    ns.equation_of_state = equation_of_state
-    ns.dummy_wall_state = dummy_wall_state
-    ns.wall_sound_speed = wall_sound_speed
-    ns.fluid_rates = fluid_rates
-    ns.shepard_density = shepard_density
+    for name, fn in [("equation_of_state", equation_of_state), ("dummy_wall_state", dummy_wall_state),
+                     ("wall_sound_speed", wall_sound_speed), ("fluid_rates", fluid_rates),
+                     ("shepard_density", shepard_density), ("pair_sums", pair_sums),
+                     ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk)]:
+        setattr(ns, name, disk_cached(fn, f"passes.{name}:{tuple(features)}"))
     return ns
