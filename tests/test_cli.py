@@ -129,7 +129,7 @@ def test_sigint_and_sigkill_then_resume_match_an_uninterrupted_run(tmp_path):
     """SIGINT writes a checkpoint and exits 130; SIGKILL keeps the last checkpoint;
     resuming either gives the same final state, bit for bit, as one clean run."""
     common = [*COARSE, "--set", "output.checkpoint_interval=0.01", "--set", "output.times=[]",
-              "--end-time", "0.2", "--threads", "2", "--quiet"]
+              "--end-time", "0.4", "--threads", "2", "--quiet"]
     clean = _sphnb("run", SPLASH, *common, "--out", tmp_path / "clean")
     assert clean.wait(300) == 0, clean.communicate()
     reference, _ = load_checkpoint(tmp_path / "clean" / "checkpoint.h5")
@@ -142,26 +142,26 @@ def test_sigint_and_sigkill_then_resume_match_an_uninterrupted_run(tmp_path):
     _, err = p.communicate(timeout=120)
     if p.returncode == 130:
         assert "interrupted by SIGINT" in err and "Traceback" not in err
-        r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.2", "--quiet")
+        r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.4", "--quiet")
         assert r.wait(300) == 0, r.communicate()
     else:  # the run had already finished
         assert p.returncode == 0, err
     state, attrs = load_checkpoint(out / "checkpoint.h5")
-    assert attrs["t"] == pytest.approx(0.2) and same_state(state, reference)
+    assert attrs["t"] == pytest.approx(0.4) and same_state(state, reference)
 
     # SIGKILL in the middle: the checkpoint on disk is always a complete one
     out = tmp_path / "kill"
     p = _sphnb("run", SPLASH, *common, "--out", out)
     _wait_for(out / "checkpoint.h5", p)
-    time.sleep(0.2)
+    time.sleep(0.1)
     p.send_signal(signal.SIGKILL)
     p.communicate()
     _, attrs = load_checkpoint(out / "checkpoint.h5")
-    assert attrs["t"] < 0.2, "the kill came after the run had finished"
-    r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.2", "--quiet")
+    assert attrs["t"] < 0.4, "the kill came after the run had finished"
+    r = _sphnb("resume", out / "checkpoint.h5", "--threads", "2", "--end-time", "0.4", "--quiet")
     assert r.wait(300) == 0, r.communicate()
     state, _ = load_checkpoint(out / "checkpoint.h5")
     from sphnb.output import list_frames
     times = [t for _, t, _ in list_frames(out / "splash.h5")]
-    assert times == sorted(times) and times[-1] == pytest.approx(0.2)
+    assert times == sorted(times) and times[-1] == pytest.approx(0.4)
     assert same_state(state, reference)
