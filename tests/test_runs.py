@@ -161,3 +161,18 @@ def test_every_shipped_config_runs(config, tmp_path):
     d = sim.diagnostics()
     assert math.isfinite(d["total_energy"])
     assert d["max_density_ratio"] < 1.05
+
+
+def test_repulsive_boundary_particles_hold_the_fluid(tmp_path):
+    """The paper's single row of repulsive particles keeps a resting pool inside the tank.
+
+    It is the less accurate wall (interior pressure error about 13 % of rho0 g H
+    here, against 0.7 % with dummy layers), so only containment is asserted."""
+    case = case_from("hydrostatic", "tank.wall=repulsive", "lattice.spacing=0.04", "time.end=0.5")
+    sim = run(case, tmp_path)
+    f = read_frame(sim.run_path, -1)
+    fluid = f["kind"] == 0
+    assert np.count_nonzero(f["kind"] == 2) > 0 and np.count_nonzero(f["kind"] == 1) == 0
+    x = f["x"][fluid]
+    assert x[:, 1].min() > 0 and x[:, 0].min() > 0 and x[:, 0].max() < case.tank.width
+    assert np.abs(f["v"][fluid]).max() < 0.5
