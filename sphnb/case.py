@@ -53,6 +53,8 @@ __all__ = [
 # --------------------------------------------------------------------------
 
 WALL_KINDS = ("dummy", "repulsive")
+VELOCITY_FIELDS = ("uniform", "linear", "taylor-green")
+SURFACE_TENSION_MODELS = ("pairwise", "csf")
 LATTICE_KINDS = ("staggered", "square")
 SCHEMES = ("riemann-limited", "riemann", "classic")
 SURFACE_TENSION_CALIBRATIONS = ("lattice", "mean-field")
@@ -69,14 +71,14 @@ FULL_WIDTH_TOLERANCE = 1e-9
 #: Allowed keys of every section, in the order :meth:`Case.to_toml` writes them.
 SCHEMA: dict[str, tuple[str, ...]] = {
     "case": ("name", "dimension", "description"),
-    "tank": ("width", "height", "wall", "layers", "repulsive_spacing", "repulsive_strength"),
+    "tank": ("width", "height", "wall", "layers", "repulsive_spacing", "repulsive_strength", "periodic"),
     "lattice": ("kind", "spacing"),
     "smoothing": ("h", "ratio"),
-    "fluid": ("lower", "upper", "velocity", "hydrostatic"),
-    "droplet": ("centre", "radius", "velocity"),
+    "fluid": ("lower", "upper", "velocity", "hydrostatic", "velocity_field", "amplitude", "velocity_gradient"),
+    "droplet": ("centre", "radius", "velocity", "velocity_gradient"),
     "physics": (
         "rho0", "gamma", "c0", "gravity", "scheme", "alpha", "beta", "viscosity", "xsph",
-        "shepard_interval", "surface_tension", "surface_tension_range",
+        "shepard_interval", "surface_tension", "surface_tension_model", "surface_tension_range",
         "surface_tension_calibration",
     ),
     "time": ("end", "cfl", "dt", "max_steps"),
@@ -265,6 +267,24 @@ class _Table:
             self.fail(f"{self.key(name)}: expected an array of 2 numbers [x, y], got {_describe(value)}")
         return tuple(_as_number(self.source, f"{self.key(name)}[{i}]", v) for i, v in enumerate(value))
 
+    def bool_pair(self, name, default=_REQUIRED) -> tuple[bool, bool]:
+        value, given = self._raw(name, default)
+        if not given:
+            return tuple(bool(v) for v in value)
+        if not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, bool) for v in value):
+            self.fail(f"{self.key(name)}: expected [true|false, true|false] for [x, y], got {_describe(value)}")
+        return tuple(value)
+
+    def matrix(self, name, default=_REQUIRED) -> tuple[tuple[float, float], tuple[float, float]]:
+        """A 2 x 2 matrix [[a, b], [c, d]] (rows)."""
+        value, given = self._raw(name, default)
+        if not given:
+            return tuple(tuple(float(v) for v in row) for row in value)
+        if not isinstance(value, list) or len(value) != 2 or not all(isinstance(r, list) and len(r) == 2 for r in value):
+            self.fail(f"{self.key(name)}: expected a 2 x 2 array [[a, b], [c, d]], got {_describe(value)}")
+        return tuple(tuple(_as_number(self.source, f"{self.key(name)}[{i}][{k}]", v) for k, v in enumerate(r))
+                     for i, r in enumerate(value))
+
     def number_list(self, name, default=_REQUIRED) -> tuple[float, ...]:
         value, given = self._raw(name, default)
         if not given:
@@ -300,6 +320,7 @@ class Tank:
     layers: int
     repulsive_spacing: float
     repulsive_strength: float
+    periodic: tuple[bool, bool] = (False, False)
 
 
 @dataclass(frozen=True)
@@ -328,6 +349,11 @@ class FluidBlock:
     upper: tuple[float, float]
     velocity: tuple[float, float]
     hydrostatic: bool
+    #: "uniform" (velocity), "linear" (velocity + velocity_gradient (x - block centre)),
+    #: or "taylor-green" (u = -A cos kx sin ky, v = A sin kx cos ky, k = 2 pi / block width)
+    velocity_field: str = "uniform"
+    amplitude: float = 0.0
+    velocity_gradient: tuple = ((0.0, 0.0), (0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -337,6 +363,8 @@ class Droplet:
     centre: tuple[float, float]
     radius: float
     velocity: tuple[float, float]
+    #: v = velocity + velocity_gradient (x - centre); [[A, 0], [0, -A]] starts a mode-2 oscillation
+    velocity_gradient: tuple = ((0.0, 0.0), (0.0, 0.0))
 
 
 @dataclass(frozen=True)
@@ -362,6 +390,8 @@ class Physics:
     surface_tension: float
     surface_tension_range: float
     surface_tension_calibration: str
+    #: "pairwise" (Tartakovsky & Meakin, calibrated from sigma) or "csf" (continuum surface force)
+    surface_tension_model: str = "pairwise"
 
 
 @dataclass(frozen=True)
@@ -487,7 +517,11 @@ def _reference_speed(width, fluids, droplets, gravity) -> float:
             block.lower[0] <= FULL_WIDTH_TOLERANCE and block.upper[0] >= width - FULL_WIDTH_TOLERANCE
         )
         wave = math.sqrt(g * depth) * (1.0 if spans_tank else 2.0)
-        speeds.append(wave + math.hypot(*block.velocity))
+        size = math.hypot(block.upper[0] - block.lower[0], depth)
+        field = abs(block.amplitude) if block.velocity_field == "taylor-green" else 0.0
+        if block.velocity_field == "linear":
+            field = _matrix_norm(block.velocity_gradient) * 0.5 * size
+        speeds.append(wave + math.hypot(*block.velocity) + field)
     for drop in droplets:
         cx, cy = drop.centre
         bottom = cy - drop.radius
@@ -501,8 +535,14 @@ def _reference_speed(width, fluids, droplets, gravity) -> float:
             default=0.0,
         )
         fall = max(bottom - surface, 0.0)
-        speeds.append(math.sqrt(drop.velocity[0] ** 2 + drop.velocity[1] ** 2 + 2.0 * g * fall))
+        speeds.append(math.sqrt(drop.velocity[0] ** 2 + drop.velocity[1] ** 2 + 2.0 * g * fall)
+                      + _matrix_norm(drop.velocity_gradient) * drop.radius)
     return max(speeds)
+
+
+def _matrix_norm(m) -> float:
+    """Frobenius norm of a 2 x 2 matrix (bounds the speed of a linear field per metre)."""
+    return math.sqrt(sum(v * v for row in m for v in row))
 
 
 # --------------------------------------------------------------------------
@@ -715,6 +755,7 @@ def _read_tank(t: _Table) -> Tank:
         layers=t.integer("layers", 0, lo=0),
         repulsive_spacing=t.number("repulsive_spacing", 0.0, lo=0),
         repulsive_strength=t.number("repulsive_strength", 0.0, lo=0),
+        periodic=t.bool_pair("periodic", (False, False)),
     )
 
 
@@ -760,6 +801,9 @@ def _read_fluid(t: _Table) -> FluidBlock:
         upper=upper,
         velocity=t.vector("velocity", (0.0, 0.0)),
         hydrostatic=t.boolean("hydrostatic", True),
+        velocity_field=t.choice("velocity_field", "uniform", VELOCITY_FIELDS),
+        amplitude=t.number("amplitude", 0.0),
+        velocity_gradient=t.matrix("velocity_gradient", ((0.0, 0.0), (0.0, 0.0))),
     )
 
 
@@ -768,6 +812,7 @@ def _read_droplet(t: _Table) -> Droplet:
         centre=t.vector("centre"),
         radius=t.number("radius", lo=0, lo_open=True),
         velocity=t.vector("velocity", (0.0, 0.0)),
+        velocity_gradient=t.matrix("velocity_gradient", ((0.0, 0.0), (0.0, 0.0))),
     )
 
 
@@ -797,6 +842,7 @@ def _read_physics(t: _Table) -> Physics:
         surface_tension_calibration=t.choice(
             "surface_tension_calibration", "lattice", SURFACE_TENSION_CALIBRATIONS
         ),
+        surface_tension_model=t.choice("surface_tension_model", "pairwise", SURFACE_TENSION_MODELS),
     )
 
 

@@ -7,7 +7,9 @@ ranges: one per row of the 3 x 3 block of cells around it. The grid carries one
 empty padding cell on every side, so the block never needs bounds checks.
 
 The grid geometry is fixed for a run (the tank does not move): `GridSpec` holds
-the origin, the cell size and the cell counts.
+the origin, the cell sizes and the cell counts. Along a periodic axis the cells
+tile the period exactly (at least three of them), the padding cells stay empty,
+and the passes wrap cell indices and use minimum-image separations.
 """
 from dataclasses import dataclass
 
@@ -21,41 +23,55 @@ OUT_OF_DOMAIN = -1
 class GridSpec:
     origin: tuple  # lower-left corner of the valid domain (m)
     upper: tuple  # upper-right corner of the valid domain (m)
-    cell: float  # cell side (m), >= kernel support
+    cell: tuple  # cell sides (m) in x and y, each >= kernel support
     nx: int  # cells per row, including the two padding cells
     ny: int
+    periodic: tuple = (False, False)
 
     @property
     def n_cells(self):
         return self.nx * self.ny
 
 
-def make_grid_spec(lower, upper, support):
-    """Cells of side >= `support` covering [lower, upper], plus one padding cell per side."""
+def make_grid_spec(lower, upper, support, periodic=(False, False)):
+    """Cells of side >= `support` covering [lower, upper], plus one padding cell per side.
+
+    A periodic axis must span at least three cells, so that the 3 x 3 block
+    around a cell never holds the same cell twice.
+    """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
     extent = upper - lower
     counts = np.maximum(np.floor(extent / support).astype(np.int64), 1)
-    cell = float(np.max(extent / counts))  # the same side in both directions
-    counts = np.ceil(extent / cell - 1e-9).astype(np.int64)
+    cells = []
+    for axis in range(2):
+        if periodic[axis]:
+            if counts[axis] < 3:
+                raise ValueError(f"a periodic length of {extent[axis]:g} m holds fewer than 3 kernel supports "
+                                 f"({support:g} m): make the domain longer or h smaller")
+            cells.append(float(extent[axis] / counts[axis]))
+        else:
+            cells.append(float(np.max(extent / counts)))
+    counts = np.array([int(np.ceil(extent[a] / cells[a] - 1e-9)) for a in range(2)])
     return GridSpec(
         origin=(float(lower[0]), float(lower[1])),
         upper=(float(upper[0]), float(upper[1])),
-        cell=cell,
+        cell=(cells[0], cells[1]),
         nx=int(counts[0]) + 2,
         ny=int(counts[1]) + 2,
+        periodic=(bool(periodic[0]), bool(periodic[1])),
     )
 
 
 @nb.njit(parallel=True, cache=True)
-def assign_cells(x, ox, oy, ux, uy, inv_cell, nx, cell_of):
+def assign_cells(x, ox, oy, ux, uy, inv_cx, inv_cy, nx, cell_of):
     """Cell index of every particle (padding offset included); OUT_OF_DOMAIN outside."""
     for i in nb.prange(x.shape[0]):
         xi = x[i, 0]
         yi = x[i, 1]
         if xi >= ox and xi < ux and yi >= oy and yi < uy:
-            cx = int((xi - ox) * inv_cell) + 1
-            cy = int((yi - oy) * inv_cell) + 1
+            cx = int((xi - ox) * inv_cx) + 1
+            cy = int((yi - oy) * inv_cy) + 1
             cell_of[i] = cy * nx + cx
         else:  # also catches NaN, for which every comparison is false
             cell_of[i] = OUT_OF_DOMAIN
@@ -109,31 +125,77 @@ def gather(a, order, tmp):
         a[k] = tmp[k]
 
 
-def brute_force_pairs(x, radius):
-    """All pairs (i < j) closer than `radius`, by direct comparison (for tests)."""
+@nb.njit(inline="always", cache=True)
+def neighbour_span(ci, row, seg, nx, ny, px, py):
+    """Cells [a, b) of the 3 x 3 block around cell ci, by row (-1, 0, 1) and segment.
+
+    Without periodicity, segment 0 is the whole contiguous row of three cells
+    (padding cells make it safe at the edges) and segment 1 is empty. Along a
+    periodic x a row that wraps splits into the in-range cells (segment 0) and
+    the cell from the opposite side (segment 1); a periodic y wraps the row.
+    """
+    cy = ci // nx
+    cx = ci - cy * nx
+    ry = cy + row
+    if py:
+        if ry == 0:
+            ry = ny - 2
+        elif ry == ny - 1:
+            ry = 1
+    base = ry * nx
+    if not px:
+        if seg == 0:
+            return base + cx - 1, base + cx + 2
+        return 0, 0
+    last = nx - 2  # the last real cell of a row
+    if seg == 0:
+        return base + max(cx - 1, 1), base + min(cx + 1, last) + 1
+    if cx == 1:
+        return base + last, base + last + 1
+    if cx == last:
+        return base + 1, base + 2
+    return 0, 0
+
+
+@nb.njit(inline="always", cache=True)
+def minimum_image(d, length, periodic):
+    """Separation along a periodic axis of the given length, wrapped to [-L/2, L/2]."""
+    if periodic:
+        return d - length * np.rint(d / length)
+    return d
+
+
+def brute_force_pairs(x, radius, lengths=None):
+    """All pairs (i < j) closer than `radius`, by direct comparison (for tests);
+    `lengths` = (Lx or None, Ly or None) applies minimum-image periodicity."""
     d = x[:, None, :] - x[None, :, :]
+    if lengths is not None:
+        for axis, length in enumerate(lengths):
+            if length:
+                d[..., axis] -= length * np.rint(d[..., axis] / length)
     r2 = np.einsum("ijk,ijk->ij", d, d)
     i, j = np.nonzero(np.triu(r2 < radius * radius, k=1))
     return set(zip(i.tolist(), j.tolist()))
 
 
 @nb.njit(cache=True)
-def _grid_pairs(x, cell_sorted, cell_start, nx, radius, out):
+def _grid_pairs(x, cell_sorted, cell_start, nx, ny, px, py, lx, ly, radius, out):
     n = 0
     r2max = radius * radius
     for i in range(x.shape[0]):
         c = cell_sorted[i]
         for row in range(-1, 2):
-            base = c + row * nx
-            for j in range(cell_start[base - 1], cell_start[base + 2]):
-                if j <= i:
-                    continue
-                dx = x[i, 0] - x[j, 0]
-                dy = x[i, 1] - x[j, 1]
-                if dx * dx + dy * dy < r2max:
-                    out[n, 0] = i
-                    out[n, 1] = j
-                    n += 1
+            for seg in range(2):
+                a, b = neighbour_span(c, row, seg, nx, ny, px, py)
+                for j in range(cell_start[a], cell_start[b]):
+                    if j <= i:
+                        continue
+                    dx = minimum_image(x[i, 0] - x[j, 0], lx, px)
+                    dy = minimum_image(x[i, 1] - x[j, 1], ly, py)
+                    if dx * dx + dy * dy < r2max:
+                        out[n, 0] = i
+                        out[n, 1] = j
+                        n += 1
     return n
 
 
@@ -141,7 +203,8 @@ def grid_pairs(x, spec, radius):
     """Pairs found through the cell grid, as original indices (for tests)."""
     n = x.shape[0]
     cell_of = np.empty(n, np.int64)
-    assign_cells(x, spec.origin[0], spec.origin[1], spec.upper[0], spec.upper[1], 1.0 / spec.cell, spec.nx, cell_of)
+    assign_cells(x, spec.origin[0], spec.origin[1], spec.upper[0], spec.upper[1], 1.0 / spec.cell[0],
+                 1.0 / spec.cell[1], spec.nx, cell_of)
     cell_start = np.empty(spec.n_cells + 1, np.int64)
     order = np.empty(n, np.int64)
     cell_sorted = np.empty(n, np.int64)
@@ -150,7 +213,9 @@ def grid_pairs(x, spec, radius):
         raise ValueError(f"particle {bad} lies outside the grid")
     xs = x[order]
     out = np.empty((n * (n - 1) // 2 + 1, 2), np.int64)
-    k = _grid_pairs(xs, cell_sorted, cell_start, spec.nx, radius, out)
+    px, py = spec.periodic
+    lx, ly = spec.upper[0] - spec.origin[0], spec.upper[1] - spec.origin[1]
+    k = _grid_pairs(xs, cell_sorted, cell_start, spec.nx, spec.ny, px, py, lx, ly, radius, out)
     pairs = set()
     for a, b in out[:k]:
         i, j = int(order[a]), int(order[b])

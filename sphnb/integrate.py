@@ -18,7 +18,7 @@ import numba as nb
 import numpy as np
 
 from .grid import assign_cells, counting_sort, gather, gather_rows
-from .passes import P_C0, P_GAMMA, P_H, P_RHO0, disk_cached
+from .passes import P_C0, P_GAMMA, P_H, P_LX, P_LY, P_RHO0, disk_cached
 
 # status codes returned by `advance`
 REACHED_STOP, STEP_LIMIT = 0, 1
@@ -34,8 +34,8 @@ FAILURES = {
 
 # indices into the integer/float control arrays
 (C_CFL, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_RHO_LOW, C_RHO_HIGH, C_WALL_X0, C_WALL_X1, C_WALL_Y0,
- C_OX, C_OY, C_UX, C_UY, C_INV_CELL, C_NX, C_SHEPARD, C_CHECK_WALLS) = range(17)
-N_CONTROL = 17
+ C_OX, C_OY, C_UX, C_UY, C_INV_CX, C_INV_CY, C_NX, C_SHEPARD, C_CHECK_WALLS) = range(18)
+N_CONTROL = 18
 # indices of the report array
 R_T, R_STEP, R_BAD, R_DT, R_VALUE = range(5)
 
@@ -49,12 +49,14 @@ def make_integrator(passes):
     shepard_density = passes.shepard_density
     WALL = passes.features.wall
     SHEPARD = bool(passes.features.shepard)
+    PX = bool(passes.features.periodic & 1)
+    PY = bool(passes.features.periodic & 2)
 
     @nb.njit(cache=True)
     def sort_particles(x, vh, rhoh, acc, drho, m, kind, pid, work_cell_of, cell, order, cell_start,
                        tmp2, tmp1, tmp_kind, tmp_pid, ctl, n_cells):
         """Bin into cells and reorder every per-particle array into cell order."""
-        assign_cells(x, ctl[C_OX], ctl[C_OY], ctl[C_UX], ctl[C_UY], ctl[C_INV_CELL],
+        assign_cells(x, ctl[C_OX], ctl[C_OY], ctl[C_UX], ctl[C_UY], ctl[C_INV_CX], ctl[C_INV_CY],
                      np.int64(ctl[C_NX]), work_cell_of)
         bad = counting_sort(work_cell_of, n_cells, cell_start, order, cell)
         if bad >= 0:
@@ -101,13 +103,18 @@ def make_integrator(passes):
         return min(dt, ctl[C_DT_CONST])
 
     @nb.njit(parallel=True, cache=True)
-    def kick_drift(x, v, rho, acc, drho, xsph, kind, vh, rhoh, dt):
+    def kick_drift(x, v, rho, acc, drho, xsph, kind, vh, rhoh, dt, prm):
         half = 0.5 * dt
+        lx, ly = prm[P_LX], prm[P_LY]
         for i in nb.prange(x.shape[0]):
             if kind[i] == 0:
                 for d in range(x.shape[1]):
                     vh[i, d] = v[i, d] + half * acc[i, d]
                     x[i, d] += dt * (vh[i, d] + xsph[i, d])
+                if PX:  # back into [0, Lx) across a periodic seam
+                    x[i, 0] -= lx * np.floor(x[i, 0] / lx)
+                if PY:
+                    x[i, 1] -= ly * np.floor(x[i, 1] / ly)
                 rhoh[i] = rho[i] + half * drho[i]
             else:
                 for d in range(x.shape[1]):
@@ -181,7 +188,7 @@ def make_integrator(passes):
                 dt = remaining
             elif dt > 0.5 * remaining:
                 dt = 0.5 * remaining  # two even steps instead of a sliver at the end
-            kick_drift(x, v, rho, acc, drho, xsph, kind, vh, rhoh, dt)
+            kick_drift(x, v, rho, acc, drho, xsph, kind, vh, rhoh, dt, prm)
             bad = sort_particles(x, vh, rhoh, acc, drho, m, kind, pid, cell_of, cell, order, cell_start,
                                  tmp2, tmp1, tmp_kind, tmp_pid, ctl, n_cells)
             if bad >= 0:

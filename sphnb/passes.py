@@ -21,6 +21,7 @@ import numba as nb
 import numpy as np
 from numba.core.caching import FunctionCache, NullCache
 
+from .grid import minimum_image, neighbour_span
 from .kernels import wendland_dw_over_r, wendland_w
 from .physics import (
     lennard_jones_wall,
@@ -44,8 +45,8 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 
 # indices into the parameter array
 (P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
- P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX) = range(19)
-N_PARAMS = 19
+ P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY) = range(22)
+N_PARAMS = 22
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
 
@@ -98,6 +99,7 @@ class Features(NamedTuple):
     xsph: int = 0
     wall: int = DUMMY
     shepard: int = 1
+    periodic: int = 0  # bit 0: periodic in x, bit 1: periodic in y
 
 
 def make_passes(features: Features, cache=True):
@@ -110,6 +112,9 @@ def make_passes(features: Features, cache=True):
     USE_ST = bool(features.surface_tension)
     USE_XSPH = bool(features.xsph)
     WALL = features.wall
+    PX = bool(features.periodic & 1)
+    PY = bool(features.periodic & 2)
+    N_SEGMENTS = 2 if PX else 1  # a periodic row can wrap into a second range
 
     jit_par = nb.njit(parallel=True, cache=cache, fastmath=FASTMATH, error_model="numpy")
 
@@ -134,6 +139,8 @@ def make_passes(features: Features, cache=True):
         gx, gy = prm[P_GX], prm[P_GY]
         rho0, b, gamma = prm[P_RHO0], prm[P_B], prm[P_GAMMA]
         nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
         for ii in nb.prange(x.shape[0]):
             i = np.int64(ii)  # prange indices are unsigned: keep integer arithmetic signed
             if kind[i] != 1:
@@ -146,20 +153,21 @@ def make_passes(features: Features, cache=True):
             shy = 0.0
             ci = cell[i]
             for row in range(-1, 2):
-                base = ci + row * nx
-                for j in range(cell_start[base - 1], cell_start[base + 2]):
-                    if kind[j] != 0:
-                        continue
-                    dx = xi - x[j, 0]
-                    dy = yi - x[j, 1]
-                    r2 = dx * dx + dy * dy
-                    if r2 >= s2:
-                        continue
-                    w = wendland_w(np.sqrt(r2), h, a_d)
-                    sw += w
-                    spw += p[j] * w
-                    shx += rho[j] * dx * w
-                    shy += rho[j] * dy * w
+                for seg in range(N_SEGMENTS):
+                    first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                    for j in range(cell_start[first], cell_start[end]):
+                        if kind[j] != 0:
+                            continue
+                        dx = minimum_image(xi - x[j, 0], lx, PX)
+                        dy = minimum_image(yi - x[j, 1], ly, PY)
+                        r2 = dx * dx + dy * dy
+                        if r2 >= s2:
+                            continue
+                        w = wendland_w(np.sqrt(r2), h, a_d)
+                        sw += w
+                        spw += p[j] * w
+                        shx += rho[j] * dx * w
+                        shy += rho[j] * dy * w
             if sw > 0.0:
                 pw = (spw + gx * shx + gy * shy) / sw
                 pw = max(pw, -0.5 * b)  # keep the inverse EOS defined
@@ -191,6 +199,7 @@ def make_passes(features: Features, cache=True):
         alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
         st_s, st_r = prm[P_ST_S], prm[P_ST_R]
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
+        lx, ly = prm[P_LX], prm[P_LY]
         eta2 = 0.01 * h * h
         s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
         xi = x[i, 0]
@@ -203,8 +212,8 @@ def make_passes(features: Features, cache=True):
         ci_ = c[i]
         for k in range(count):
             j = nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
+            dx = minimum_image(xi - x[j, 0], lx, PX)
+            dy = minimum_image(yi - x[j, 1], ly, PY)
             r2 = dx * dx + dy * dy
             kj = kind[j]
             r = np.sqrt(r2)
@@ -273,19 +282,20 @@ def make_passes(features: Features, cache=True):
         first copied to `st_nbr` so the force loop runs only where the force acts."""
         st_s, st_r = prm[P_ST_S], prm[P_ST_R]
         st_r2 = st_r * st_r
+        lx, ly = prm[P_LX], prm[P_LY]
         xi = x[i, 0]
         yi = x[i, 1]
         n_st = 0
         for k in range(count):
             j = nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
+            dx = minimum_image(xi - x[j, 0], lx, PX)
+            dy = minimum_image(yi - x[j, 1], ly, PY)
             st_nbr[n_st] = j
             n_st += np.int64((dx * dx + dy * dy < st_r2) & (kind[j] == 0))
         for k in range(n_st):
             j = st_nbr[k]
-            dx = xi - x[j, 0]
-            dy = yi - x[j, 1]
+            dx = minimum_image(xi - x[j, 0], lx, PX)
+            dy = minimum_image(yi - x[j, 1], ly, PY)
             r = np.sqrt(dx * dx + dy * dy)
             f = pair_surface_force(r, st_r, st_s) / r
             fx += f * dx
@@ -318,6 +328,8 @@ def make_passes(features: Features, cache=True):
         gx, gy = prm[P_GX], prm[P_GY]
         eps = prm[P_XSPH]
         nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
         cap = nbr.shape[2]
         for ii in nb.prange(x.shape[0]):
             i = np.int64(ii)
@@ -332,16 +344,17 @@ def make_passes(features: Features, cache=True):
             count = 0
             ci = cell[i]
             for row in range(-1, 2):
-                base = ci + row * nx
-                for j in range(cell_start[base - 1], cell_start[base + 2]):
-                    dx = xi - x[j, 0]
-                    dy = yi - x[j, 1]
-                    r2 = dx * dx + dy * dy
-                    lst[count] = j
-                    count += np.int64((r2 < s2) & (r2 > 0.0))  # r2 = 0 only for i itself
-                    if count == cap:
-                        sums = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m, kind, prm, sums)
-                        count = 0
+                for seg in range(N_SEGMENTS):
+                    first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                    for j in range(cell_start[first], cell_start[end]):
+                        dx = minimum_image(xi - x[j, 0], lx, PX)
+                        dy = minimum_image(yi - x[j, 1], ly, PY)
+                        r2 = dx * dx + dy * dy
+                        lst[count] = j
+                        count += np.int64((r2 < s2) & (r2 > 0.0))  # r2 = 0 only for i itself
+                        if count == cap:
+                            sums = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m, kind, prm, sums)
+                            count = 0
             s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m,
                                                                         kind, prm, sums)
             mi = m[i]
@@ -358,6 +371,8 @@ def make_passes(features: Features, cache=True):
         sees the old densities."""
         h, a_d, s2, w0 = prm[P_H], prm[P_AD], prm[P_SUPPORT2], prm[P_W0]
         nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
         for ii in nb.prange(x.shape[0]):
             i = np.int64(ii)
             if kind[i] != 0:
@@ -369,18 +384,19 @@ def make_passes(features: Features, cache=True):
             den = m[i] / rho[i] * w0
             ci = cell[i]
             for row in range(-1, 2):
-                base = ci + row * nx
-                for j in range(cell_start[base - 1], cell_start[base + 2]):
-                    if j == i or kind[j] == 2:
-                        continue
-                    dx = xi - x[j, 0]
-                    dy = yi - x[j, 1]
-                    r2 = dx * dx + dy * dy
-                    if r2 >= s2:
-                        continue
-                    w = wendland_w(np.sqrt(r2), h, a_d)
-                    num += m[j] * w
-                    den += m[j] / rho[j] * w
+                for seg in range(N_SEGMENTS):
+                    first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                    for j in range(cell_start[first], cell_start[end]):
+                        if j == i or kind[j] == 2:
+                            continue
+                        dx = minimum_image(xi - x[j, 0], lx, PX)
+                        dy = minimum_image(yi - x[j, 1], ly, PY)
+                        r2 = dx * dx + dy * dy
+                        if r2 >= s2:
+                            continue
+                        w = wendland_w(np.sqrt(r2), h, a_d)
+                        num += m[j] * w
+                        den += m[j] / rho[j] * w
             out[i] = num / den
 
     class Passes:

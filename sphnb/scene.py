@@ -114,23 +114,28 @@ def dummy_wall_particles(case):
     dw = math.sqrt(case.particle_area)
     layers = case.tank.layers or math.ceil(SUPPORT * case.h / dw)
     W, H = case.tank.width, case.tank.height
+    px, py = case.tank.periodic
     nx = max(1, round(W / dw))
     ny = max(1, round(H / dw))
     sx, sy = W / nx, H / ny
-    pts, area = [], []
-    # bottom, including the corners: x from -layers*dw to W + layers*dw
-    xs = np.concatenate([-(np.arange(layers)[::-1] + 0.5) * dw, (np.arange(nx) + 0.5) * sx, W + (np.arange(layers) + 0.5) * dw])
-    ax = np.concatenate([np.full(layers, dw), np.full(nx, sx), np.full(layers, dw)])
-    for k in range(layers):
-        y = -(k + 0.5) * dw
-        pts.append(np.column_stack([xs, np.full_like(xs, y)]))
-        area.append(ax * dw)
-    # side walls up to the tank height
-    ys = (np.arange(ny) + 0.5) * sy
-    for k in range(layers):
-        for xw in (-(k + 0.5) * dw, W + (k + 0.5) * dw):
-            pts.append(np.column_stack([np.full_like(ys, xw), ys]))
-            area.append(np.full(ny, dw * sy))
+    pts, area = [np.zeros((0, 2))], [np.zeros(0)]
+    corner = 0 if px else layers  # no corner blocks where the side walls are periodic
+    if not py:
+        # bottom, including the corners: x from -layers*dw to W + layers*dw
+        xs = np.concatenate([-(np.arange(corner)[::-1] + 0.5) * dw, (np.arange(nx) + 0.5) * sx,
+                             W + (np.arange(corner) + 0.5) * dw])
+        ax = np.concatenate([np.full(corner, dw), np.full(nx, sx), np.full(corner, dw)])
+        for k in range(layers):
+            y = -(k + 0.5) * dw
+            pts.append(np.column_stack([xs, np.full_like(xs, y)]))
+            area.append(ax * dw)
+    if not px:
+        # side walls up to the tank height
+        ys = (np.arange(ny) + 0.5) * sy
+        for k in range(layers):
+            for xw in (-(k + 0.5) * dw, W + (k + 0.5) * dw):
+                pts.append(np.column_stack([np.full_like(ys, xw), ys]))
+                area.append(np.full(ny, dw * sy))
     return np.concatenate(pts), np.concatenate(area), layers, dw
 
 
@@ -140,11 +145,40 @@ def repulsive_wall_particles(case):
     ds = case.tank.repulsive_spacing or 0.5 * case.lattice.spacing
     nx = max(1, round(W / ds))
     ny = max(1, round(H / ds))
-    bottom = np.column_stack([np.linspace(0.0, W, nx + 1), np.zeros(nx + 1)])
-    ys = np.linspace(0.0, H, ny + 1)[1:]
-    left = np.column_stack([np.zeros(ny), ys])
-    right = np.column_stack([np.full(ny, W), ys])
-    return np.concatenate([bottom, left, right]), W / nx
+    px, py = case.tank.periodic
+    parts = [np.zeros((0, 2))]
+    if not py:
+        xs = np.linspace(0.0, W, nx + 1)[: nx if px else nx + 1]
+        parts.append(np.column_stack([xs, np.zeros(len(xs))]))
+    if not px:
+        ys = np.linspace(0.0, H, ny + 1)[1:]
+        parts += [np.column_stack([np.zeros(ny), ys]), np.column_stack([np.full(ny, W), ys])]
+    return np.concatenate(parts), W / nx
+
+
+def linear_velocity(v0, gradient, centre, p):
+    """v = v0 + G (x - centre)."""
+    g = np.asarray(gradient, float)
+    return np.asarray(v0, float) + (p - np.asarray(centre, float)) @ g.T
+
+
+def taylor_green_velocity(amplitude, lower, width, p):
+    """u = -A cos(kx) sin(ky), v = A sin(kx) cos(ky) with k = 2 pi / width (physics.md,
+    "Validation references"), x and y measured from the block's lower corner."""
+    k = 2.0 * math.pi / width
+    x = p[:, 0] - lower[0]
+    y = p[:, 1] - lower[1]
+    return amplitude * np.column_stack([-np.cos(k * x) * np.sin(k * y), np.sin(k * x) * np.cos(k * y)])
+
+
+def block_velocity(block, p):
+    if block.velocity_field == "taylor-green":
+        width = block.upper[0] - block.lower[0]
+        return np.asarray(block.velocity, float) + taylor_green_velocity(block.amplitude, block.lower, width, p)
+    if block.velocity_field == "linear":
+        centre = 0.5 * (np.asarray(block.lower) + np.asarray(block.upper))
+        return linear_velocity(block.velocity, block.velocity_gradient, centre, p)
+    return np.tile(np.asarray(block.velocity, float), (len(p), 1))
 
 
 def build_scene(case):
@@ -154,7 +188,7 @@ def build_scene(case):
     for block in case.fluids:
         p = block_particles(case, block)
         xs.append(p)
-        vs.append(np.tile(np.asarray(block.velocity, float), (len(p), 1)))
+        vs.append(block_velocity(block, p))
         if block.hydrostatic and ph.gravity[1] < 0.0:
             rhos.append(hydrostatic_block_density(case, p[:, 1], block.upper[1]))
         else:
@@ -162,7 +196,7 @@ def build_scene(case):
     for drop in case.droplets:
         p = droplet_particles(case, drop)
         xs.append(p)
-        vs.append(np.tile(np.asarray(drop.velocity, float), (len(p), 1)))
+        vs.append(linear_velocity(drop.velocity, drop.velocity_gradient, drop.centre, p))
         rhos.append(np.full(len(p), ph.rho0))
     x = np.concatenate(xs)
     v = np.concatenate(vs)
@@ -198,7 +232,9 @@ def build_scene(case):
     kind = np.concatenate([kind, np.full(len(xw), kw, np.int8)])
 
     support = SUPPORT * h
-    lower = (-margin - support, -margin - support)
-    upper = (case.tank.width + margin + support, case.tank.height + support)
-    grid = make_grid_spec(lower, upper, support)
+    px, py = case.tank.periodic
+    lower = (0.0 if px else -margin - support, 0.0 if py else -margin - support)
+    upper = (case.tank.width if px else case.tank.width + margin + support,
+             case.tank.height if py else case.tank.height + support)
+    grid = make_grid_spec(lower, upper, support, periodic=(px, py))
     return Scene(x, v, rho, m, kind, layers, dw, r0, strength, grid)

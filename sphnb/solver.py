@@ -16,7 +16,7 @@ import numpy as np
 from . import __version__
 from .case import parse_case
 from .integrate import (
-    C_CFL, C_CHECK_WALLS, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_INV_CELL, C_NX, C_OX, C_OY, C_RHO_HIGH,
+    C_CFL, C_CHECK_WALLS, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_INV_CX, C_INV_CY, C_NX, C_OX, C_OY, C_RHO_HIGH,
     C_RHO_LOW, C_SHEPARD, C_UX, C_UY, C_WALL_X0, C_WALL_X1, C_WALL_Y0, FAILURES, FAIL_DENSITY_HIGH,
     FAIL_DENSITY_LOW, FAIL_DOMAIN, FAIL_DT, N_CONTROL, R_BAD, R_DT, R_STEP, R_T, R_VALUE, REACHED_STOP,
     make_integrator,
@@ -24,8 +24,8 @@ from .integrate import (
 from .kernels import SUPPORT, wendland_c2_constant
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .passes import (
-    DUMMY, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
-    P_NX, P_RHO0, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES, Features, make_passes,
+    DUMMY, NO_WALL, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
+    P_NX, P_NY, P_LX, P_LY, P_RHO0, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES, Features, make_passes,
 )
 from .scene import KIND_NAMES, build_scene
 from .grid import make_grid_spec
@@ -56,8 +56,9 @@ def features_for(case):
         laminar_viscosity=int(ph.viscosity > 0.0),
         surface_tension=int(ph.surface_tension > 0.0),
         xsph=int(ph.xsph > 0.0),
-        wall=DUMMY if case.tank.wall == "dummy" else REPULSIVE,
+        wall=NO_WALL if all(case.tank.periodic) else DUMMY if case.tank.wall == "dummy" else REPULSIVE,
         shepard=int(ph.shepard_interval > 0),
+        periodic=int(case.tank.periodic[0]) | 2 * int(case.tank.periodic[1]),
     )
 
 
@@ -84,6 +85,9 @@ def parameters(case, scene, st_strength):
     prm[P_LJ_D] = scene.repulsive_strength
     prm[P_W0] = prm[P_AD]  # W(0) = a_D for Wendland C2
     prm[P_NX] = scene.grid.nx
+    prm[P_NY] = scene.grid.ny
+    prm[P_LX] = case.tank.width
+    prm[P_LY] = case.tank.height
     return prm
 
 
@@ -194,13 +198,15 @@ class Simulation:
         ctl[C_DT_MIN] = 1e-4 * min(self.limits.values())
         ctl[C_RHO_LOW] = RHO_LOW
         ctl[C_RHO_HIGH] = RHO_HIGH
-        ctl[C_WALL_X0] = 0.0
-        ctl[C_WALL_X1] = case.tank.width
-        ctl[C_WALL_Y0] = 0.0
+        px, py = case.tank.periodic
+        ctl[C_WALL_X0] = -math.inf if px else 0.0  # no walls across a periodic axis
+        ctl[C_WALL_X1] = math.inf if px else case.tank.width
+        ctl[C_WALL_Y0] = -math.inf if py else 0.0
         ctl[C_CHECK_WALLS] = 1.0
         ctl[C_OX], ctl[C_OY] = g.origin
         ctl[C_UX], ctl[C_UY] = g.upper
-        ctl[C_INV_CELL] = 1.0 / g.cell
+        ctl[C_INV_CX] = 1.0 / g.cell[0]
+        ctl[C_INV_CY] = 1.0 / g.cell[1]
         ctl[C_NX] = g.nx
         ctl[C_SHEPARD] = case.physics.shepard_interval
         return ctl
@@ -357,7 +363,10 @@ class Simulation:
                 self.write_frame()
             frames = output_times(case, self.state.t, t_end)
             ck_int = case.output.checkpoint_interval
-            next_ck = (math.floor(self.state.t / ck_int + 1e-9) + 1) * ck_int if ck_int > 0 else math.inf
+            # checkpoint k falls at k * interval, computed afresh (not accumulated) so that a
+            # resumed run stops at bit-identical event times
+            ck_index = math.floor(self.state.t / ck_int + 1e-9) + 1 if ck_int > 0 else 0
+            next_ck = ck_index * ck_int if ck_int > 0 else math.inf
             ck_wall = case.output.checkpoint_minutes * 60.0 if case.output.checkpoint_minutes > 0 else math.inf
             last_ck_wall = time.perf_counter()
             start_wall = time.perf_counter()
@@ -387,7 +396,8 @@ class Simulation:
                         if self.state.t >= next_ck - 1e-9 * max(1.0, next_ck):
                             self.write_checkpoint()
                             last_ck_wall = time.perf_counter()
-                            next_ck += ck_int
+                            ck_index += 1
+                            next_ck = ck_index * ck_int
                     if time.perf_counter() - last_ck_wall > ck_wall:
                         self.write_checkpoint()
                         last_ck_wall = time.perf_counter()

@@ -22,8 +22,25 @@ def test_grid_pairs_match_brute_force(n, radius, seed, clustered):
     else:
         x = rng.uniform(lower, upper, (n, 2))
     spec = make_grid_spec(lower, upper, radius)
-    assert spec.cell >= radius
+    assert min(spec.cell) >= radius
     assert grid_pairs(x, spec, radius) == brute_force_pairs(x, radius)
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    n=st.integers(min_value=1, max_value=200),
+    seed=st.integers(min_value=0, max_value=2**31 - 1),
+    periodic=st.sampled_from([(True, False), (False, True), (True, True)]),
+    radius=st.floats(min_value=0.05, max_value=0.25),
+)
+def test_periodic_grid_pairs_match_minimum_image_brute_force(n, seed, periodic, radius):
+    rng = np.random.default_rng(seed)
+    lower, upper = np.array([0.0, 0.0]), np.array([1.0, 0.8])
+    x = rng.uniform(lower, upper, (n, 2))
+    x[: n // 5, 0] = rng.choice([0.0, 1.0 - 1e-12], n // 5)  # on the periodic seams
+    spec = make_grid_spec(lower, upper, radius, periodic=periodic)
+    lengths = tuple(float(u - l) if p else None for l, u, p in zip(lower, upper, periodic))
+    assert grid_pairs(x, spec, radius) == brute_force_pairs(x, radius, lengths)
 
 
 def test_grid_reports_particles_outside():

@@ -123,20 +123,23 @@ def test_hydrostatic_pressure(tmp_path):
 
 
 def test_resume_is_bit_identical(coarse_splash, tmp_path):
-    """Run to 0.03 s in one go, and in two parts through a checkpoint at 0.01 s."""
+    """Run to 0.05 s in one go, and in two parts through the checkpoint at 0.03 s.
+
+    (0.03 is where 0.01 + 0.01 + 0.01 != 3 x 0.01 in floating point: event times
+    must be computed the same way in both runs.)"""
     case = case_from("splash", *COARSE_SPLASH, "output.checkpoint_interval=0.01", "output.times=[]")
-    whole = run(case, tmp_path, t_end=0.03, name="whole")
+    whole = run(case, tmp_path, t_end=0.05, name="whole")
     part = Simulation.from_case(case, out_dir=tmp_path / "part")
-    part.run(t_end=0.01)
+    part.run(t_end=0.03)
     resumed = Simulation.from_checkpoint(part.checkpoint_path)
-    assert resumed.state.t == pytest.approx(0.01)
-    resumed.run(t_end=0.03)
+    assert resumed.state.t == pytest.approx(0.03)
+    resumed.run(t_end=0.05)
     a, _ = load_checkpoint(whole.checkpoint_path)
     b, attrs = load_checkpoint(part.checkpoint_path)
-    assert attrs["t"] == pytest.approx(0.03)
+    assert attrs["t"] == pytest.approx(0.05)
     assert same_state(a, b)
     # the resumed run file continues the same frame sequence
-    assert [t for _, t, _ in list_frames(part.run_path)][-1] == pytest.approx(0.03)
+    assert [t for _, t, _ in list_frames(part.run_path)][-1] == pytest.approx(0.05)
 
 
 def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path):
