@@ -1,0 +1,43 @@
+"""Experimental and analytic reference data used by the validation cases.
+
+Martin, J. C. & Moyce, W. J. (1952), "Part IV. An experimental study of the
+collapse of liquid columns on a rigid horizontal plane", Phil. Trans. R. Soc.
+Lond. A 244, 312-324: water column of width a and height 2a. The values are
+those tabulated in ../shared/docs/physics.md ("Validation references").
+"""
+import math
+
+import numpy as np
+
+G = 9.81
+
+# surge front Z = x/a against T = t sqrt(2 g / a)
+MARTIN_MOYCE_FRONT_T = np.array([0.41, 0.84, 1.19, 1.43, 1.63, 1.83, 1.98, 2.20, 2.32, 2.51, 2.65, 2.83, 2.98,
+                                 3.11, 3.33])
+MARTIN_MOYCE_FRONT_Z = np.array([1.11, 1.22, 1.44, 1.67, 1.89, 2.11, 2.33, 2.56, 2.78, 3.00, 3.22, 3.44, 3.67,
+                                 3.89, 4.11])
+# residual column height H = h/(2a) against tau = t sqrt(g / a)
+MARTIN_MOYCE_HEIGHT_TAU = np.array([0.56, 0.77, 0.93, 1.08, 1.28, 1.46, 1.66, 1.84, 2.00, 2.21, 2.45, 2.70, 3.06,
+                                    3.44, 4.20, 5.25, 7.40])
+MARTIN_MOYCE_HEIGHT_H = np.array([0.94, 0.89, 0.83, 0.78, 0.72, 0.67, 0.61, 0.56, 0.50, 0.44, 0.39, 0.33, 0.28,
+                                  0.22, 0.17, 0.11, 0.06])
+
+
+def taylor_green_decay(t, reynolds):
+    """Amplitude factor e^(bt), b = -8 pi^2 / Re, of the 2-D Taylor-Green vortex."""
+    return np.exp(-8.0 * math.pi ** 2 / reynolds * np.asarray(t))
+
+
+def taylor_green_velocity(x, t, amplitude, reynolds, length=1.0):
+    k = 2.0 * math.pi / length
+    f = amplitude * taylor_green_decay(t, reynolds)
+    return f * np.column_stack([-np.cos(k * x[:, 0]) * np.sin(k * x[:, 1]), np.sin(k * x[:, 0]) * np.cos(k * x[:, 1])])
+
+
+def droplet_mode_period(n, sigma, rho, radius):
+    """Period of mode n of a 2-D inviscid droplet: omega^2 = n (n^2 - 1) sigma / (rho R^3)."""
+    return 2.0 * math.pi / math.sqrt(n * (n * n - 1) * sigma / (rho * radius ** 3))
+
+
+def splash_contact_time(gap=0.68, g=G):
+    return math.sqrt(2.0 * gap / g)

@@ -1,0 +1,348 @@
+"""Validation cases with references and error metrics, and the run-time-against-error driver.
+
+Each case (configs/validation/*.toml, plus the paper's splash) is run at
+several resolutions and for each relevant scheme; every run yields its error
+metrics, from its own HDF5 frames, and its wall time. `sphnb validate` writes
+the results as JSON, a Markdown table and a log-log plot of error against wall
+time per case. The references are those of ../shared/docs/physics.md.
+"""
+import json
+import math
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import references as ref
+from .case import load_case
+from .output import list_frames, read_frame
+
+CONFIG_DIR = Path(__file__).resolve().parent.parent / "configs"
+G = ref.G
+
+SCHEMES = {
+    "riemann-limited": ["physics.scheme=riemann-limited"],
+    "riemann": ["physics.scheme=riemann"],
+    "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
+}
+
+
+def frames(path):
+    """Yield (t, frame dict) for every frame of a run file."""
+    for name, t, _ in list_frames(path):
+        yield t, read_frame(path, name)
+
+
+def _fluid(f):
+    return f["kind"] == 0
+
+
+# ------------------------------------------------------------------ metrics, one per case
+
+
+def hydrostatic_metrics(path, case):
+    """Interior pressure error against rho0 g (H - y), H from the fluid area (physics.md)."""
+    t, f = list(frames(path))[-1]
+    fl = _fluid(f)
+    x, p = f["x"][fl], f["p"][fl]
+    depth = float(np.sum(f["m"][fl] / f["rho"][fl])) / case.tank.width
+    scale = case.physics.rho0 * G * depth
+    h = case.h
+    interior = (x[:, 1] < depth - 2 * h) & (x[:, 0] > 2 * h) & (x[:, 0] < case.tank.width - 2 * h)
+    err = np.abs(p[interior] - case.physics.rho0 * G * (depth - x[interior, 1])) / scale
+    outside = np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > case.tank.width) | (x[:, 1] < 0))
+    return {"pressure_error_mean": float(np.mean(err)), "pressure_error_max": float(np.max(err)),
+            "max_speed_end": float(np.max(np.hypot(*f["v"][fl].T))), "penetrations": int(outside), "t": t}
+
+
+def dam_break_metrics(path, case):
+    """Front x/a against T = t sqrt(2g/a) and column height h/(2a) against t sqrt(g/a)."""
+    block = case.fluids[0]
+    a = block.upper[0] - block.lower[0]
+    dx = case.nearest_spacing
+    ts, fronts, heights = [], [], []
+    for t, f in frames(path):
+        x = f["x"][_fluid(f)]
+        bottom = x[:, 1] < max(2 * dx, 0.05 * a)  # the surge tongue along the floor
+        fronts.append(x[bottom, 0].max() if np.any(bottom) else 0.0)
+        wall = x[:, 0] < max(2 * dx, 0.05 * a)
+        heights.append(x[wall, 1].max() + 0.5 * dx if np.any(wall) else 0.0)
+        ts.append(t)
+    ts, fronts, heights = map(np.asarray, (ts, fronts, heights))
+    T = ts * math.sqrt(2 * G / a)
+    Z = (fronts + 0.5 * dx) / a
+    sel = ref.MARTIN_MOYCE_FRONT_T <= min(3.0, T[-1])
+    z_sim = np.interp(ref.MARTIN_MOYCE_FRONT_T[sel], T, Z)
+    z_ref = ref.MARTIN_MOYCE_FRONT_Z[sel]
+    rms = float(np.sqrt(np.mean((z_sim - z_ref) ** 2)))
+    span = float(z_ref.max() - z_ref.min())
+    tau = ts * math.sqrt(G / a)
+    selh = ref.MARTIN_MOYCE_HEIGHT_TAU <= tau[-1]
+    h_sim = np.interp(ref.MARTIN_MOYCE_HEIGHT_TAU[selh], tau, heights / (2 * a))
+    rms_h = float(np.sqrt(np.mean((h_sim - ref.MARTIN_MOYCE_HEIGHT_H[selh]) ** 2)))
+    return {"front_rms_relative": rms / span, "front_rms": rms, "front_mean_bias": float(np.mean(z_sim - z_ref)),
+            "height_rms": rms_h, "front_T": T.tolist(), "front_Z": Z.tolist()}
+
+
+def taylor_green_metrics(path, case):
+    """Decay of max|u| and the L1 velocity error against the analytic vortex at t = 1 and 2."""
+    block = case.fluids[0]
+    amplitude = block.amplitude
+    length = block.upper[0] - block.lower[0]
+    nu = case.physics.viscosity / case.physics.rho0
+    reynolds = amplitude * length / nu
+    out = {}
+    series_t, series_u = [], []
+    for t, f in frames(path):
+        v = f["v"][_fluid(f)]
+        speed = float(np.max(np.hypot(*v.T)))
+        series_t.append(t)
+        series_u.append(speed)
+        for target in (1.0, 2.0):
+            if abs(t - target) < 1e-9:
+                exact = ref.taylor_green_velocity(f["x"][_fluid(f)], t, amplitude, reynolds, length)
+                scale = amplitude * float(ref.taylor_green_decay(t, reynolds))
+                out[f"decay_error_t{target:g}"] = abs(speed / scale - 1.0)
+                out[f"l1_error_t{target:g}"] = float(np.mean(np.hypot(*(v - exact).T))) / scale
+    out["max_speed_t"] = series_t
+    out["max_speed"] = series_u
+    out["reynolds"] = reynolds
+    return out
+
+
+def _droplet_centroid(f, mask):
+    m = f["m"][mask]
+    return (m @ f["x"][mask]) / m.sum()
+
+
+def laplace_metrics(path, case):
+    """sigma recovered from the pressure jump (dp = sigma/R in 2-D) and the spurious speed."""
+    t, f = list(frames(path))[-1]
+    fl = _fluid(f)
+    c = _droplet_centroid(f, fl)
+    r = np.hypot(*(f["x"][fl] - c).T)
+    radius = case.droplets[0].radius
+    dp = float(np.mean(f["p"][fl][r < 0.5 * radius]))
+    sigma = case.physics.surface_tension
+    return {"sigma_recovered": dp * radius, "sigma_error": abs(dp * radius / sigma - 1.0),
+            "spurious_speed": float(np.max(np.hypot(*f["v"][fl].T))), "t": t}
+
+
+def oscillation_metrics(path, case):
+    """Period and decay of the mode-2 deformation s(t) = <(x-xc)^2 - (y-yc)^2>."""
+    ts, ss = [], []
+    for t, f in frames(path):
+        fl = _fluid(f)
+        d = f["x"][fl] - _droplet_centroid(f, fl)
+        m = f["m"][fl]
+        ts.append(t)
+        ss.append(float(m @ (d[:, 0] ** 2 - d[:, 1] ** 2) / m.sum()))
+    ts, ss = np.asarray(ts), np.asarray(ss)
+    ss = ss - ss[0]  # the lattice's own anisotropy is not deformation
+    crossings = []
+    for k in range(1, len(ss)):
+        if ss[k - 1] == 0.0 and k == 1:
+            continue
+        if ss[k - 1] * ss[k] < 0.0:
+            crossings.append(ts[k - 1] - ss[k - 1] * (ts[k] - ts[k - 1]) / (ss[k] - ss[k - 1]))
+    drop = case.droplets[0]
+    theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius)
+    out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist()}
+    if len(crossings) >= 2:
+        period = 2.0 * float(np.mean(np.diff(crossings)))
+        out.update(period=period, period_error=abs(period / theory - 1.0))
+        peaks = [np.max(np.abs(ss[(ts > a) & (ts < b)])) for a, b in zip(crossings[:-1], crossings[1:])]
+        if len(peaks) >= 2 and peaks[0] > 0:
+            out["decay_rate"] = float(-np.log(peaks[-1] / peaks[0]) / (0.5 * period * (len(peaks) - 1)))
+    else:
+        out.update(period=math.nan, period_error=math.inf)
+    return out
+
+
+def splash_metrics(path, case):
+    """Free fall before contact, early crater penetration speed, mass, area and energy."""
+    all_frames = list(frames(path))
+    f0 = all_frames[0][1]
+    drop = (f0["kind"] == 0) & (f0["x"][:, 1] > case.fluids[0].upper[1] + 0.5 * case.nearest_spacing)
+    y0 = case.droplets[0].centre[1]
+    t_contact = ref.splash_contact_time(y0 - case.droplets[0].radius - case.fluids[0].upper[1], case.gravity_magnitude)
+    impact = math.sqrt(2 * case.gravity_magnitude * (y0 - case.droplets[0].radius - case.fluids[0].upper[1]))
+    fall_err, pen_t, pen_y = 0.0, [], []
+    a0 = all_frames[0][1]["attrs"]
+    mass_drift, area_drift = 0.0, 0.0
+    for t, f in all_frames:
+        assert np.array_equal(f["id"], f0["id"])
+        if t < t_contact - 0.02:
+            yc = _droplet_centroid(f, drop)[1]
+            fall_err = max(fall_err, abs(yc - (y0 - 0.5 * case.gravity_magnitude * t * t)))
+        if t_contact + 0.01 <= t <= t_contact + 0.08:
+            pen_t.append(t)
+            pen_y.append(float(np.min(f["x"][drop, 1])))
+        a = f["attrs"]
+        mass_drift = max(mass_drift, abs(a["mass"] / a0["mass"] - 1.0))
+        area_drift = max(area_drift, abs(a["fluid_area"] / a0["fluid_area"] - 1.0))
+    speed = -float(np.polyfit(pen_t, pen_y, 1)[0]) if len(pen_t) >= 3 else math.nan
+    last = all_frames[-1][1]["attrs"]
+    e0 = a0["total_energy"]
+    return {"free_fall_error": fall_err, "free_fall_error_per_spacing": fall_err / case.nearest_spacing,
+            "penetration_speed": speed, "penetration_over_half_impact": speed / (0.5 * impact),
+            "penetration_error": abs(speed / (0.5 * impact) - 1.0), "mass_drift": mass_drift,
+            "area_drift_max": area_drift, "energy_dissipated": e0 - last["total_energy"],
+            "droplet_kinetic_at_impact": 0.5 * float(np.sum(f0["m"][drop])) * impact ** 2,
+            "t_end": all_frames[-1][0]}
+
+
+# ------------------------------------------------------------------ the registry
+
+
+@dataclass
+class ValidationCase:
+    name: str
+    config: str
+    metric: object
+    primary: str  # the error metric plotted against wall time
+    target: float  # the issue's target for the primary metric (same units)
+    resolutions: list  # (label, nearest spacing dx, overrides)
+    schemes: dict = field(default_factory=lambda: dict(SCHEMES))
+    description: str = ""
+
+
+def _res(kind_spacing, ratio=None, extra=()):
+    out = []
+    for s in kind_spacing:
+        ov = [f"lattice.spacing={s}"] + list(extra)
+        out.append((f"dx={s:g}", s, ov))
+    return out
+
+
+CASES = {
+    "hydrostatic": ValidationCase(
+        "hydrostatic", "validation/hydrostatic.toml", hydrostatic_metrics, "pressure_error_mean", 0.01,
+        _res([0.04, 0.02, 0.01]), description="interior |p - rho0 g (H-y)| / (rho0 g H), mean"),
+    "dam_break": ValidationCase(
+        "dam_break", "validation/dam_break.toml", dam_break_metrics, "front_rms_relative", 0.05,
+        _res([0.0125, 0.00625, 0.003125]), description="RMS of x/a against Martin & Moyce up to T = 3, / data range"),
+    "taylor_green": ValidationCase(
+        "taylor_green", "validation/taylor_green.toml", taylor_green_metrics, "decay_error_t2", 0.05,
+        _res([0.04, 0.02, 0.01]),
+        schemes={"riemann-limited": ["physics.scheme=riemann-limited"], "riemann": ["physics.scheme=riemann"],
+                 "classic": ["physics.scheme=classic"]},
+        description="|max|u| / (U e^(bt)) - 1| at t = 2 (classic without artificial viscosity)"),
+    "laplace": ValidationCase(
+        "laplace", "validation/laplace.toml", laplace_metrics, "sigma_error", 0.05,
+        _res([0.01, 0.005, 0.0025]),
+        schemes={"pairwise": ["physics.surface_tension_model=pairwise"],
+                 "pairwise mean-field": ["physics.surface_tension_model=pairwise",
+                                         "physics.surface_tension_calibration=mean-field"],
+                 "csf": ["physics.surface_tension_model=csf"]},
+        description="|sigma from dp R / sigma - 1|"),
+    "oscillating_droplet": ValidationCase(
+        "oscillating_droplet", "validation/oscillating_droplet.toml", oscillation_metrics, "period_error", 0.05,
+        _res([0.01, 0.005, 0.0025]),
+        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        description="|T / T_theory - 1| for mode 2"),
+    "splash": ValidationCase(
+        "splash", "splash.toml", splash_metrics, "penetration_error", math.nan,
+        [(f"dx={s:g}", s, [f"lattice.spacing={s}", "output.times=[]", "output.interval=0.01", "time.end=0.6"])
+         for s in (0.04, 0.028, 0.02)],
+        description="|crater penetration speed / (U/2) - 1| (Berberovic et al. 2009: about U/2)"),
+}
+
+
+def run_one(vcase, res, scheme, out_root, threads=None):
+    """Run one (case, resolution, scheme); return its record with metrics and wall time."""
+    from .solver import Simulation
+
+    label, dx, overrides = res
+    case = load_case(CONFIG_DIR / vcase.config, overrides=list(overrides) + list(vcase.schemes[scheme]))
+    out = Path(out_root) / vcase.name / scheme.replace(" ", "_") / label
+    sim = Simulation.from_case(case, out_dir=out)
+    t0 = time.perf_counter()
+    record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx,
+              "n_particles": sim.state.n, "n_fluid": sim.scene.n_fluid}
+    try:
+        result = sim.run(overwrite=True)
+        record.update(wall_s=time.perf_counter() - t0, steps=result.step, status="ok")
+        record["metrics"] = vcase.metric(sim.run_path, case)
+    except Exception as err:  # an unstable variant is a result, not a crash of the driver
+        record.update(wall_s=time.perf_counter() - t0, steps=sim.state.step, status=f"failed: {err}", metrics={})
+    record["error"] = record["metrics"].get(vcase.primary, math.nan)
+    return record
+
+
+def convergence_order(records):
+    """Least-squares slope of log(error) against log(dx) over the successful runs."""
+    pts = [(r["dx"], r["error"]) for r in records if r["status"] == "ok" and r["error"] > 0 and math.isfinite(r["error"])]
+    if len(pts) < 2:
+        return math.nan
+    dx, err = np.log(np.array(pts)).T
+    return float(np.polyfit(dx, err, 1)[0])
+
+
+def markdown_table(vcase, records):
+    lines = [f"### {vcase.name}: {vcase.description}", "",
+             f"| scheme | resolution | particles | steps | wall (s) | {vcase.primary} | status |",
+             "|---|---|---|---|---|---|---|"]
+    for r in records:
+        lines.append(f"| {r['scheme']} | {r['resolution']} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.1f} | "
+                     f"{r['error']:.4g} | {r['status'].split(':')[0]} |")
+    orders = {s: convergence_order([r for r in records if r["scheme"] == s]) for s in vcase.schemes}
+    lines += ["", "Observed convergence order (slope of log error against log dx): " +
+              ", ".join(f"{s} {o:.2f}" for s, o in orders.items()) + "."]
+    if math.isfinite(vcase.target):
+        lines.append(f"Target: {vcase.primary} < {vcase.target:g}.")
+    return "\n".join(lines) + "\n", orders
+
+
+def plot_error_against_time(vcase, records, png):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
+    for scheme in vcase.schemes:
+        rs = [r for r in records if r["scheme"] == scheme and r["status"] == "ok" and r["error"] > 0
+              and math.isfinite(r["error"])]
+        if rs:
+            ax.loglog([r["wall_s"] for r in rs], [r["error"] for r in rs], "o-", label=scheme)
+            for r in rs:
+                ax.annotate(r["resolution"], (r["wall_s"], r["error"]), fontsize=7, xytext=(3, 3),
+                            textcoords="offset points")
+    if math.isfinite(vcase.target):
+        ax.axhline(vcase.target, color="grey", ls="--", lw=0.8, label="target")
+    ax.set_xlabel("wall time (s)")
+    ax.set_ylabel(vcase.primary)
+    ax.set_title(f"{vcase.name}: error against run time")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+
+
+def validate(names, out_root, level="full", log=print):
+    """Run the named cases; write <out_root>/validation.json, validation.md and one PNG per case."""
+    out_root = Path(out_root)
+    out_root.mkdir(parents=True, exist_ok=True)
+    all_records, md, orders = [], ["# sphnb validation: error against run time", ""], {}
+    for name in names:
+        vcase = CASES[name]
+        resolutions = vcase.resolutions[:1] if level == "quick" else vcase.resolutions
+        records = []
+        for scheme in vcase.schemes:
+            for res in resolutions:
+                r = run_one(vcase, res, scheme, out_root / "runs")
+                log(f"{name:20s} {scheme:20s} {r['resolution']:10s} {r['wall_s']:7.1f} s  "
+                    f"{vcase.primary} = {r['error']:.4g}  {r['status'].split(':')[0]}")
+                records.append(r)
+        table, orders[name] = markdown_table(vcase, records)
+        md.append(table)
+        png = out_root / f"{name}.png"
+        plot_error_against_time(vcase, records, png)
+        md.append(f"![{name}]({png.name})\n")
+        all_records += records
+    (out_root / "validation.json").write_text(json.dumps({"records": all_records, "orders": orders}, indent=1,
+                                                         default=float))
+    (out_root / "validation.md").write_text("\n".join(md))
+    return all_records, orders
