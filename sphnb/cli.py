@@ -242,5 +242,28 @@ def info(file):
         _fail(str(err), EXIT_BAD_INPUT)
 
 
+@main.command()
+@click.argument("cases", nargs=-1)
+@click.option("--out", type=click.Path(file_okay=False), default="runs/validation", show_default=True,
+              help="Where the runs, validation.json, validation.md and the plots go.")
+@click.option("--quick", is_flag=True, help="Coarsest resolution only (minutes, not tens of minutes).")
+@click.option("--threads", type=int, help="Number of numba threads.")
+def validate(cases, out, quick, threads):
+    """Run validation CASES (default: all) at several resolutions and schemes.
+
+    Writes error-against-wall-time tables (Markdown, JSON) and log-log plots.
+    Cases: hydrostatic, dam_break, taylor_green, laplace, oscillating_droplet, splash.
+    """
+    from .validation import CASES, validate as run_validation
+
+    _set_threads(threads)
+    names = list(cases) or list(CASES)
+    unknown = [n for n in names if n not in CASES]
+    if unknown:
+        _fail(f"unknown validation case {unknown[0]!r}: choose from {', '.join(CASES)}", EXIT_BAD_INPUT)
+    records, orders = run_validation(names, out, level="quick" if quick else "full", log=click.echo)
+    click.echo(f"wrote {Path(out) / 'validation.md'}, {Path(out) / 'validation.json'} and one PNG per case")
+
+
 if __name__ == "__main__":
     main()
