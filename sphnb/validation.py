@@ -116,17 +116,43 @@ def _droplet_centroid(f, mask):
     return (m @ f["x"][mask]) / m.sum()
 
 
+def pair_virial_pressure(f, mask, case, strength):
+    """Mechanical pressure of the pairwise cohesion at the particles in `mask`:
+    P_i = (rho_i / m_i) (1 / 2d) sum_j r_ij F(r_ij), F = s cos(3 pi r / 2R) (d = 2).
+
+    With pairwise surface tension the EOS pressure balances the cohesion as
+    well as the curvature, so the mechanical pressure jump is p + P_pair."""
+    fl = _fluid(f)
+    xs = f["x"][fl]
+    range_r = case.physics.surface_tension_range * case.h
+    out = []
+    for i in np.flatnonzero(mask[fl]):
+        r = np.hypot(*(xs - xs[i]).T)
+        near = (r > 0) & (r < range_r)
+        force = strength * np.cos(1.5 * math.pi * r[near] / range_r)
+        out.append(f["rho"][fl][i] / f["m"][fl][i] * np.sum(r[near] * force) / 4.0)
+    return np.asarray(out)
+
+
 def laplace_metrics(path, case):
     """sigma recovered from the pressure jump (dp = sigma/R in 2-D) and the spurious speed."""
+    from .output import read_run_attrs
+
     t, f = list(frames(path))[-1]
     fl = _fluid(f)
     c = _droplet_centroid(f, fl)
-    r = np.hypot(*(f["x"][fl] - c).T)
+    r = np.hypot(*(f["x"] - c).T)
     radius = case.droplets[0].radius
-    dp = float(np.mean(f["p"][fl][r < 0.5 * radius]))
+    core = fl & (r < 0.5 * radius)
+    p_eos = float(np.mean(f["p"][core])) if np.any(core) else math.nan
+    dp = p_eos
+    strength = float(read_run_attrs(path).get("pair_strength", 0.0))
+    if case.physics.surface_tension_model == "pairwise" and strength > 0 and np.any(core):
+        dp = p_eos + float(np.mean(pair_virial_pressure(f, core, case, strength)))
     sigma = case.physics.surface_tension
     return {"sigma_recovered": dp * radius, "sigma_error": abs(dp * radius / sigma - 1.0),
-            "spurious_speed": float(np.max(np.hypot(*f["v"][fl].T))), "t": t}
+            "eos_pressure": p_eos, "spurious_speed": float(np.max(np.hypot(*f["v"][fl].T))),
+            "core_particles": int(np.count_nonzero(core)), "t": t}
 
 
 def oscillation_metrics(path, case):
@@ -244,7 +270,8 @@ CASES = {
         description="|T / T_theory - 1| for mode 2"),
     "splash": ValidationCase(
         "splash", "splash.toml", splash_metrics, "penetration_error", math.nan,
-        [(f"dx={s:g}", s, [f"lattice.spacing={s}", "output.times=[]", "output.interval=0.01", "time.end=0.6"])
+        [(f"dx={s:g}", s, [f"lattice.spacing={s}", "smoothing.ratio=1.84", "output.times=[]",
+                            "output.interval=0.01", "time.end=0.6"])
          for s in (0.04, 0.028, 0.02)],
         description="|crater penetration speed / (U/2) - 1| (Berberovic et al. 2009: about U/2)"),
 }

@@ -1,0 +1,49 @@
+"""Coarse versions of the validation cases (sphnb.validation), each with a tolerance set
+just above the value measured at that resolution, so a real regression fails.
+The full-resolution runs are `sphnb validate` benchmark runs, not tests."""
+import math
+
+import numpy as np
+import pytest
+
+from sphnb.validation import CASES, convergence_order, run_one
+
+
+def coarse(name, scheme, tmp_path):
+    v = CASES[name]
+    r = run_one(v, v.resolutions[0], scheme, tmp_path)
+    assert r["status"] == "ok", r["status"]
+    return r["metrics"]
+
+
+def test_hydrostatic_tank_coarse(tmp_path):
+    """dx = 0.04 m, t = 1.5 s: measured mean interior error 1.07 %, max 2.9 % of rho0 g H."""
+    m = coarse("hydrostatic", "riemann-limited", tmp_path)
+    assert m["pressure_error_mean"] < 0.013
+    assert m["pressure_error_max"] < 0.04
+    assert m["penetrations"] == 0
+
+
+def test_dam_break_front_against_martin_moyce_coarse(tmp_path):
+    """a/dx = 20: measured front RMS 3.4 % of the data range, column height RMS 0.063."""
+    m = coarse("dam_break", "riemann-limited", tmp_path)
+    assert m["front_rms_relative"] < 0.045
+    assert m["height_rms"] < 0.08
+    assert m["front_mean_bias"] > -0.05  # SPH fronts run at or ahead of the experiment
+
+
+def test_splash_checks_coarse(tmp_path):
+    """dx = 0.04 m: exact free fall, mass exact (to the rounding of its sum), area drift 0.28 %, early crater
+    penetration at 0.87 of half the impact speed (Berberovic et al.: about 1)."""
+    m = coarse("splash", "riemann-limited", tmp_path)
+    assert m["free_fall_error_per_spacing"] < 1e-6
+    assert m["mass_drift"] < 1e-12  # per-particle masses never change; only the sum rounds
+    assert m["area_drift_max"] < 0.005
+    assert 0.75 < m["penetration_over_half_impact"] < 1.05
+    assert 0 < m["energy_dissipated"] < m["droplet_kinetic_at_impact"]
+
+
+def test_convergence_order_fit():
+    records = [{"dx": dx, "error": 3.0 * dx ** 2, "status": "ok"} for dx in (0.1, 0.05, 0.025)]
+    assert convergence_order(records) == pytest.approx(2.0)
+    assert math.isnan(convergence_order(records[:1]))
