@@ -77,7 +77,7 @@ SCHEMA: dict[str, tuple[str, ...]] = {
     "fluid": ("lower", "upper", "velocity", "hydrostatic", "velocity_field", "amplitude", "velocity_gradient"),
     "droplet": ("centre", "radius", "velocity", "velocity_gradient"),
     "physics": (
-        "rho0", "gamma", "c0", "gravity", "scheme", "alpha", "beta", "viscosity", "xsph",
+        "rho0", "gamma", "c0", "background_pressure", "gravity", "scheme", "alpha", "beta", "viscosity", "xsph",
         "shepard_interval", "surface_tension", "surface_tension_model", "surface_tension_range",
         "surface_tension_calibration",
     ),
@@ -392,6 +392,9 @@ class Physics:
     surface_tension_calibration: str
     #: "pairwise" (Tartakovsky & Meakin, calibrated from sigma) or "csf" (continuum surface force)
     surface_tension_model: str = "pairwise"
+    #: constant added to the Tait pressure (Pa); keeps closed flows (Taylor-Green) out of
+    #: negative pressure and the tensile instability. Must stay 0 with a free surface.
+    background_pressure: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -722,6 +725,12 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
     output = _read_output(_section(doc, source, "output"), name, time)
 
     _check_geometry(source, tank, lattice, h, fluids, droplets)
+    if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
+        physics_table.fail(
+            f"physics.background_pressure = {physics.background_pressure!r} needs a flow without a free "
+            "surface (tank.periodic = [true, true] and no droplets): at a free surface it would push "
+            "the particles apart"
+        )
 
     if physics.c0_auto:
         speed = _reference_speed(tank.width, fluids, droplets, physics.gravity)
@@ -843,6 +852,7 @@ def _read_physics(t: _Table) -> Physics:
             "surface_tension_calibration", "lattice", SURFACE_TENSION_CALIBRATIONS
         ),
         surface_tension_model=t.choice("surface_tension_model", "pairwise", SURFACE_TENSION_MODELS),
+        background_pressure=t.number("background_pressure", 0.0, lo=0),
     )
 
 
