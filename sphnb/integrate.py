@@ -47,8 +47,11 @@ def make_integrator(passes):
     wall_sound_speed = passes.wall_sound_speed
     fluid_rates = passes.fluid_rates
     shepard_density = passes.shepard_density
+    colour_gradient = passes.colour_gradient
+    csf_acceleration = passes.csf_acceleration
     WALL = passes.features.wall
     SHEPARD = bool(passes.features.shepard)
+    CSF = bool(passes.features.surface_tension) and passes.features.surface_tension_model == 1
     PX = bool(passes.features.periodic & 1)
     PY = bool(passes.features.periodic & 2)
 
@@ -72,13 +75,19 @@ def make_integrator(passes):
         return -1
 
     @nb.njit(cache=True)
-    def evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr):
-        """Rates at the current (sorted) state: EOS, wall state, fused pair loop."""
+    def evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr, colour):
+        """Rates at the current (sorted) state: EOS, wall state, [CSF colour gradient],
+        fused pair loop, [CSF acceleration]. `colour` is the (N, dim) colour-gradient
+        buffer, touched only with the CSF model."""
         equation_of_state(rho, kind, prm, p, c)
         if WALL == 1:
             dummy_wall_state(x, rho, p, kind, cell, cell_start, prm)
             wall_sound_speed(rho, kind, prm, c)
+        if CSF:
+            colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour)
         fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr)
+        if CSF:
+            csf_acceleration(x, rho, m, kind, cell, cell_start, prm, colour, acc)
 
     @nb.njit(cache=True)
     def choose_dt(v, rho, acc, kind, prm, ctl):
@@ -164,7 +173,7 @@ def make_integrator(passes):
 
     @nb.njit(cache=True)
     def advance(x, v, rho, m, kind, pid, acc, drho, xsph, vh, rhoh, p, c, cell_of, cell, order, cell_start,
-                tmp2, tmp1, tmp_kind, tmp_pid, nbr, prm, ctl, report, t_stop, max_steps):
+                tmp2, tmp1, tmp_kind, tmp_pid, nbr, colour, prm, ctl, report, t_stop, max_steps):
         """Step from report[R_T] towards t_stop; returns a status code (see FAILURES)."""
         n_cells = cell_start.shape[0] - 1
         t = report[R_T]
@@ -196,7 +205,7 @@ def make_integrator(passes):
                 status = FAIL_DOMAIN
                 break
             kick(v, rho, acc, drho, kind, vh, rhoh, dt)  # predicted state
-            evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr)
+            evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr, colour)
             kick(v, rho, acc, drho, kind, vh, rhoh, dt)  # corrected state
             t += dt
             step += 1
@@ -214,7 +223,7 @@ def make_integrator(passes):
 
     @nb.njit(cache=True)
     def initialise(x, v, rho, m, kind, pid, acc, drho, xsph, vh, rhoh, p, c, cell_of, cell, order, cell_start,
-                   tmp2, tmp1, tmp_kind, tmp_pid, nbr, prm, ctl):
+                   tmp2, tmp1, tmp_kind, tmp_pid, nbr, colour, prm, ctl):
         """Sort and evaluate the rates of a fresh or resumed state; -1 or the bad row."""
         n_cells = cell_start.shape[0] - 1
         vh[:, :] = v

@@ -12,6 +12,48 @@ and the sums are evaluated in a fixed order, so results do not depend on the
 thread count.
 
 Pair notation (physics.md): x_ij = x_i - x_j, e_ij = x_ij/r, grad_i W_ij = F(r) x_ij.
+
+Continuum surface force (Features.surface_tension_model = CSF)
+--------------------------------------------------------------
+The CSF model (Brackbill, Kothe & Zemach 1992, in the SPH form of Morris 2000,
+Int. J. Numer. Meth. Fluids 33, and of Adami, Hu & Adams 2010, JCP 229) turns
+surface tension into a body force sigma kappa grad(c) on the particles that
+see the colour function c jump. For one phase with a free surface:
+
+* `colour_gradient`: g_i = sum_j V_j grad_i W_ij over fluid and dummy-wall j
+  (walls count as liquid, so a wet wall is no surface), V_j = m_j/rho_j.
+  g_i points into the liquid; the outward unit normal is m_i = -g_i/|g_i|.
+  A normal is valid only where |g_i| > CSF_NORMAL_THRESHOLD/h (0.1/h: a flat
+  free surface gives about 0.5/h at the outer row, the bulk of a lattice 0),
+  which keeps the noisy near-zero gradients of the bulk out of the curvature.
+* `csf_acceleration` (after the fused pair loop, adds to acc): the curvature
+  is the divergence of the unit normals over fluid j with valid normals,
+      kappa_i = (d - 1) sum_j V_j (m_j - m_i).grad_i W_ij / sum_j V_j |grad_i W_ij| |x_ij,t|^2 / r_ij
+  with x_ij,t = x_ij - (m_i.x_ij) m_i the part of x_ij along the surface, so a
+  circle gives kappa = +1/R (convex positive). This departs from the isotropic
+  normalisation of Adami et al. (2010), d sum_j V_j (m_j - m_i).grad_i W_ij /
+  sum_j V_j r_ij |grad_i W_ij|, which assumes valid normals all round i: at a
+  free surface they exist only in a band of about 1.5 h along the surface, so
+  the neighbours lie mostly along it and that form measured kappa R = 1.6 on
+  relaxed droplets (h/R = 0.05 to 0.15). The surface-projected denominator
+  measured kappa R = 1.06 to 1.25 there, the excess being the O(h/R) larger
+  curvature 1/(R - depth) of the inner rows of the band. Where fewer than
+  CSF_MIN_TANGENTIAL of the weight lies along the surface (normals only
+  along m_i) the isotropic form is used. Then
+      a_i += CSF_FREE_SURFACE_FACTOR sigma kappa_i g_i / rho_i.
+  Only the liquid side of the colour jump carries particles: across a free
+  surface the colour gradient integrates to 0.49 of the jump (measured, sum_i
+  V_i g_i . n / perimeter), so the force is about half the two-phase one. The
+  factor was set from the static-droplet Laplace test (tests/test_csf.py) run
+  with factor 1: dp R / sigma = 0.519 at h/R = 0.1 (sigma 1 and 2 N/m, mu =
+  0.2 Pa s), 0.521 at h/R = 0.05 (mu = 0.1), so 1 / 0.52 = 1.92. With it the
+  test recovers sigma to +1.5 % (h/R = 0.1), -3 % (h/R = 0.05) and +4 %
+  (h/R = 0.15). The ideal factor rises towards 1/0.49 = 2.0 as h/R -> 0
+  (factor-1 slope 0.505, 0.500 at h/R = 0.05, 0.0375, mu = 0.2), so fine
+  droplets come out a few per cent low. Weakly damped droplets (Laplace number
+  sigma rho R / mu^2 above about 2e4) carry stronger spurious currents and
+  read up to 20 % high.
+The pairwise force (`surface_sums`) is not compiled in this mode.
 """
 import hashlib
 from pathlib import Path
@@ -45,8 +87,18 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 
 # indices into the parameter array
 (P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
- P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY) = range(22)
-N_PARAMS = 22
+ P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY, P_SIGMA) = range(23)
+N_PARAMS = 23
+# surface-tension models
+PAIRWISE, CSF = 0, 1
+SURFACE_TENSION_MODELS = {"pairwise": PAIRWISE, "csf": CSF}
+# CSF: a normal is valid where |g_i| > CSF_NORMAL_THRESHOLD / h (module docstring)
+CSF_NORMAL_THRESHOLD = 0.1
+# CSF: compensation of the missing outer half of the colour jump at a free surface,
+# measured on the static-droplet Laplace test (module docstring, tests/test_csf.py)
+CSF_FREE_SURFACE_FACTOR = 1.92
+# CSF: the tangential curvature normalisation needs this share of the isotropic one
+CSF_MIN_TANGENTIAL = 0.1
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
 
@@ -100,6 +152,7 @@ class Features(NamedTuple):
     wall: int = DUMMY
     shepard: int = 1
     periodic: int = 0  # bit 0: periodic in x, bit 1: periodic in y
+    surface_tension_model: int = PAIRWISE  # with surface_tension on: PAIRWISE or CSF
 
 
 def make_passes(features: Features, cache=True):
@@ -109,7 +162,8 @@ def make_passes(features: Features, cache=True):
     SCHEME = features.scheme
     USE_AV = bool(features.artificial_viscosity)
     USE_VISC = bool(features.laminar_viscosity)
-    USE_ST = bool(features.surface_tension)
+    USE_ST = bool(features.surface_tension) and features.surface_tension_model == PAIRWISE  # pair force
+    USE_CSF = bool(features.surface_tension) and features.surface_tension_model == CSF
     USE_XSPH = bool(features.xsph)
     WALL = features.wall
     PX = bool(features.periodic & 1)
@@ -399,6 +453,101 @@ def make_passes(features: Features, cache=True):
                         den += m[j] / rho[j] * w
             out[i] = num / den
 
+    @jit_par
+    def colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour):
+        """CSF colour gradient g_i = sum_j V_j grad_i W_ij over fluid and dummy-wall
+        neighbours (module docstring; Morris 2000, Adami, Hu & Adams 2010). Zero for
+        non-fluid rows."""
+        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)
+            gx = 0.0
+            gy = 0.0
+            if kind[i] == 0:
+                xi = x[i, 0]
+                yi = x[i, 1]
+                ci = cell[i]
+                for row in range(-1, 2):
+                    for seg in range(N_SEGMENTS):
+                        first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                        for j in range(cell_start[first], cell_start[end]):
+                            if kind[j] == 2:  # repulsive boundary particles carry no volume
+                                continue
+                            dx = minimum_image(xi - x[j, 0], lx, PX)
+                            dy = minimum_image(yi - x[j, 1], ly, PY)
+                            r2 = dx * dx + dy * dy
+                            if r2 >= s2 or r2 == 0.0:
+                                continue
+                            f = m[j] / rho[j] * wendland_dw_over_r(np.sqrt(r2), h, a_d)
+                            gx += f * dx
+                            gy += f * dy
+            colour[i, 0] = gx
+            colour[i, 1] = gy
+
+    @jit_par
+    def csf_acceleration(x, rho, m, kind, cell, cell_start, prm, colour, acc):
+        """Add the CSF acceleration sigma kappa_i g_i / rho_i (times the free-surface
+        factor) to acc of every fluid particle with a valid normal; kappa_i from the
+        normalised divergence of the unit normals (module docstring)."""
+        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        sigma = prm[P_SIGMA] * CSF_FREE_SURFACE_FACTOR
+        g_min2 = (CSF_NORMAL_THRESHOLD / h) ** 2
+        dim = np.float64(x.shape[1])
+        nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)
+            if kind[i] != 0:
+                continue
+            gix = colour[i, 0]
+            giy = colour[i, 1]
+            gi2 = gix * gix + giy * giy
+            if gi2 <= g_min2:
+                continue
+            inv_gi = 1.0 / np.sqrt(gi2)
+            mix = -gix * inv_gi
+            miy = -giy * inv_gi
+            xi = x[i, 0]
+            yi = x[i, 1]
+            num = 0.0
+            den = 0.0
+            den_t = 0.0
+            ci = cell[i]
+            for row in range(-1, 2):
+                for seg in range(N_SEGMENTS):
+                    first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                    for j in range(cell_start[first], cell_start[end]):
+                        if kind[j] != 0:
+                            continue
+                        dx = minimum_image(xi - x[j, 0], lx, PX)
+                        dy = minimum_image(yi - x[j, 1], ly, PY)
+                        r2 = dx * dx + dy * dy
+                        if r2 >= s2 or r2 == 0.0:
+                            continue
+                        gjx = colour[j, 0]
+                        gjy = colour[j, 1]
+                        gj2 = gjx * gjx + gjy * gjy
+                        if gj2 <= g_min2:
+                            continue
+                        inv_gj = 1.0 / np.sqrt(gj2)
+                        fw = m[j] / rho[j] * wendland_dw_over_r(np.sqrt(r2), h, a_d)
+                        num += fw * ((-gjx * inv_gj - mix) * dx + (-gjy * inv_gj - miy) * dy)
+                        xn = mix * dx + miy * dy
+                        den -= fw * r2  # V_j r |grad W| (F <= 0)
+                        den_t -= fw * (r2 - xn * xn)  # the same with x_ij projected on the surface
+            if den_t > CSF_MIN_TANGENTIAL * den:
+                s = sigma * (dim - 1.0) * num / (den_t * rho[i])
+            elif den > 0.0:  # neighbours only along the normal: isotropic normalisation
+                s = sigma * dim * num / (den * rho[i])
+            else:
+                s = 0.0
+            acc[i, 0] += s * gix
+            acc[i, 1] += s * giy
+
     class Passes:
         pass
 
@@ -407,6 +556,7 @@ def make_passes(features: Features, cache=True):
     for name, fn in [("equation_of_state", equation_of_state), ("dummy_wall_state", dummy_wall_state),
                      ("wall_sound_speed", wall_sound_speed), ("fluid_rates", fluid_rates),
                      ("shepard_density", shepard_density), ("pair_sums", pair_sums),
-                     ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk)]:
+                     ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk),
+                     ("colour_gradient", colour_gradient), ("csf_acceleration", csf_acceleration)]:
         setattr(ns, name, disk_cached(fn, f"passes.{name}:{tuple(features)}"))
     return ns

@@ -25,7 +25,8 @@ from .kernels import SUPPORT, wendland_c2_constant
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .passes import (
     DUMMY, NO_WALL, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
-    P_NX, P_NY, P_LX, P_LY, P_RHO0, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES, Features, make_passes,
+    P_NX, P_NY, P_LX, P_LY, P_RHO0, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES,
+    SURFACE_TENSION_MODELS, Features, make_passes,
 )
 from .scene import KIND_NAMES, build_scene
 from .grid import make_grid_spec
@@ -59,6 +60,7 @@ def features_for(case):
         wall=NO_WALL if all(case.tank.periodic) else DUMMY if case.tank.wall == "dummy" else REPULSIVE,
         shepard=int(ph.shepard_interval > 0),
         periodic=int(case.tank.periodic[0]) | 2 * int(case.tank.periodic[1]),
+        surface_tension_model=SURFACE_TENSION_MODELS[ph.surface_tension_model],
     )
 
 
@@ -79,7 +81,9 @@ def parameters(case, scene, st_strength):
     prm[P_BETA] = ph.beta
     prm[P_MU] = ph.viscosity
     prm[P_XSPH] = ph.xsph
-    prm[P_ST_S] = st_strength
+    csf = ph.surface_tension_model == "csf"
+    prm[P_ST_S] = 0.0 if csf else st_strength  # the pair force is off with CSF
+    prm[P_SIGMA] = ph.surface_tension if csf else 0.0
     prm[P_ST_R] = ph.surface_tension_range * h
     prm[P_LJ_R0] = scene.repulsive_r0
     prm[P_LJ_D] = scene.repulsive_strength
@@ -102,7 +106,8 @@ def time_step_limits(case, fluid_mass, st_strength):
         "force": 0.25 * math.sqrt(h / case.gravity_magnitude) if case.gravity_magnitude > 0 else math.inf,
         "viscous": 0.125 * h * h / (ph.viscosity / ph.rho0) if ph.viscosity > 0 else math.inf,
         "capillary": 0.25 * math.sqrt(ph.rho0 * h ** 3 / (2 * math.pi * ph.surface_tension)) if ph.surface_tension > 0 else math.inf,
-        "pair stiffness": pair_stiffness_time_step(case, st_strength, fluid_mass),
+        "pair stiffness": (pair_stiffness_time_step(case, st_strength, fluid_mass)
+                           if ph.surface_tension_model == "pairwise" else math.inf),
     }
     return limits
 
@@ -240,7 +245,7 @@ class Simulation:
         s, w = self.state, self.state.work
         return (s.x, s.v, s.rho, s.m, s.kind, s.pid, s.acc, s.drho, s.xsph, w["vh"], w["rhoh"], w["p"], w["c"],
                 w["cell_of"], w["cell"], w["order"], w["cell_start"], w["tmp2"], w["tmp1"], w["tmp_kind"],
-                w["tmp_pid"], w["nbr"], self.prm)
+                w["tmp_pid"], w["nbr"], w["colour"], self.prm)
 
     def initialise(self):
         """Sort the particles; for a fresh run also evaluate the initial rates."""
@@ -251,7 +256,7 @@ class Simulation:
         if not self.resumed:
             s, w = self.state, self.state.work
             it.evaluate(s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], self.prm,
-                        s.acc, s.drho, s.xsph, w["nbr"])
+                        s.acc, s.drho, s.xsph, w["nbr"], w["colour"])
         self.report[R_T] = self.state.t
         self.report[R_STEP] = self.state.step
 
