@@ -87,8 +87,8 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 
 # indices into the parameter array
 (P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
- P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY, P_SIGMA) = range(23)
-N_PARAMS = 23
+ P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY, P_SIGMA, P_PB) = range(24)
+N_PARAMS = 24
 # surface-tension models
 PAIRWISE, CSF = 0, 1
 SURFACE_TENSION_MODELS = {"pairwise": PAIRWISE, "csf": CSF}
@@ -176,9 +176,10 @@ def make_passes(features: Features, cache=True):
     def equation_of_state(rho, kind, prm, p, c):
         """Tait pressure and sound speed of every fluid particle."""
         rho0, b, gamma, c0 = prm[P_RHO0], prm[P_B], prm[P_GAMMA], prm[P_C0]
+        pb = prm[P_PB]  # background pressure (0 with a free surface)
         for i in nb.prange(rho.shape[0]):
             if kind[i] == 0:
-                p[i] = tait_pressure(rho[i], rho0, b, gamma)
+                p[i] = tait_pressure(rho[i], rho0, b, gamma) + pb
                 c[i] = tait_sound_speed(rho[i], rho0, c0, gamma)
 
     @jit_par
@@ -228,7 +229,7 @@ def make_passes(features: Features, cache=True):
             else:
                 pw = 0.0
             p[i] = pw
-            rho[i] = tait_density(pw, rho0, b, gamma)
+            rho[i] = tait_density(pw - prm[P_PB], rho0, b, gamma)
 
     @jit_par
     def wall_sound_speed(rho, kind, prm, c):

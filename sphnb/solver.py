@@ -25,7 +25,7 @@ from .kernels import SUPPORT, wendland_c2_constant
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .passes import (
     DUMMY, NO_WALL, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
-    P_NX, P_NY, P_LX, P_LY, P_RHO0, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES,
+    P_NX, P_NY, P_LX, P_LY, P_PB, P_RHO0, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES,
     SURFACE_TENSION_MODELS, Features, make_passes,
 )
 from .scene import KIND_NAMES, build_scene
@@ -88,6 +88,7 @@ def parameters(case, scene, st_strength):
     prm[P_LJ_R0] = scene.repulsive_r0
     prm[P_LJ_D] = scene.repulsive_strength
     prm[P_W0] = prm[P_AD]  # W(0) = a_D for Wendland C2
+    prm[P_PB] = ph.background_pressure
     prm[P_NX] = scene.grid.nx
     prm[P_NY] = scene.grid.ny
     prm[P_LX] = case.tank.width
@@ -271,7 +272,7 @@ class Simulation:
     def pressure(self):
         ph = self.case.physics
         b = ph.rho0 * ph.c0 ** 2 / ph.gamma
-        return b * ((self.state.rho / ph.rho0) ** ph.gamma - 1.0)
+        return b * ((self.state.rho / ph.rho0) ** ph.gamma - 1.0) + ph.background_pressure
 
     def diagnostics(self):
         """Mass, fluid area and energies of the fluid (physics.md, "Energy")."""
