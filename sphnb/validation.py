@@ -257,7 +257,7 @@ CASES = {
         description="|max|u| / (U e^(bt)) - 1| at t = 2 (classic without artificial viscosity)"),
     "laplace": ValidationCase(
         "laplace", "validation/laplace.toml", laplace_metrics, "sigma_error", 0.05,
-        _res([0.01, 0.005, 0.0025]),
+        _res([0.02, 0.01, 0.005]),
         schemes={"pairwise": ["physics.surface_tension_model=pairwise"],
                  "pairwise mean-field": ["physics.surface_tension_model=pairwise",
                                          "physics.surface_tension_calibration=mean-field"],
@@ -265,7 +265,7 @@ CASES = {
         description="|sigma from dp R / sigma - 1|"),
     "oscillating_droplet": ValidationCase(
         "oscillating_droplet", "validation/oscillating_droplet.toml", oscillation_metrics, "period_error", 0.05,
-        _res([0.01, 0.005, 0.0025]),
+        _res([0.01, 0.0075, 0.005]),
         schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
         description="|T / T_theory - 1| for mode 2"),
     "splash": ValidationCase(
