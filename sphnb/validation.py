@@ -284,6 +284,9 @@ def run_one(vcase, res, scheme, out_root, threads=None):
     label, dx, overrides = res
     case = load_case(CONFIG_DIR / vcase.config, overrides=list(overrides) + list(vcase.schemes[scheme]))
     out = Path(out_root) / vcase.name / scheme.replace(" ", "_") / label
+    # compile (or load) this feature set first, so the wall time is the run's alone
+    warm = Simulation.from_case(case, out_dir=out / "warm-up")
+    warm.run(t_end=1e-9 * case.time.end)
     sim = Simulation.from_case(case, out_dir=out)
     t0 = time.perf_counter()
     record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx,
@@ -339,6 +342,10 @@ def plot_error_against_time(vcase, records, png):
                             textcoords="offset points")
     if math.isfinite(vcase.target):
         ax.axhline(vcase.target, color="grey", ls="--", lw=0.8, label="target")
+    from matplotlib.ticker import NullFormatter
+
+    ax.xaxis.set_minor_formatter(NullFormatter())
+    ax.yaxis.set_minor_formatter(NullFormatter())
     ax.set_xlabel("wall time (s)")
     ax.set_ylabel(vcase.primary)
     ax.set_title(f"{vcase.name}: error against run time")
@@ -346,6 +353,15 @@ def plot_error_against_time(vcase, records, png):
     fig.tight_layout()
     fig.savefig(png)
     plt.close(fig)
+
+
+def replot(json_path):
+    """Redraw the per-case plots next to a validation.json without running anything."""
+    json_path = Path(json_path)
+    records = json.loads(json_path.read_text())["records"]
+    for name in sorted({r["case"] for r in records}):
+        plot_error_against_time(CASES[name], [r for r in records if r["case"] == name],
+                                json_path.parent / f"{name}.png")
 
 
 def validate(names, out_root, level="full", log=print):
