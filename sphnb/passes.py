@@ -163,7 +163,6 @@ def make_passes(features: Features, cache=True):
     USE_AV = bool(features.artificial_viscosity)
     USE_VISC = bool(features.laminar_viscosity)
     USE_ST = bool(features.surface_tension) and features.surface_tension_model == PAIRWISE  # pair force
-    USE_CSF = bool(features.surface_tension) and features.surface_tension_model == CSF
     USE_XSPH = bool(features.xsph)
     WALL = features.wall
     PX = bool(features.periodic & 1)
@@ -252,7 +251,6 @@ def make_passes(features: Features, cache=True):
         """
         h, a_d = prm[P_H], prm[P_AD]
         alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
-        st_s, st_r = prm[P_ST_S], prm[P_ST_R]
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         lx, ly = prm[P_LX], prm[P_LY]
         eta2 = 0.01 * h * h

@@ -4,7 +4,6 @@ Python decides *when* things happen (outputs, checkpoints, progress, Ctrl-C);
 the compiled `advance` does everything between two such events.
 """
 import math
-import os
 import signal
 import time
 from dataclasses import dataclass
@@ -18,7 +17,7 @@ from .case import parse_case
 from .integrate import (
     C_CFL, C_CHECK_WALLS, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_INV_CX, C_INV_CY, C_NX, C_OX, C_OY, C_RHO_HIGH,
     C_RHO_LOW, C_SHEPARD, C_UX, C_UY, C_WALL_X0, C_WALL_X1, C_WALL_Y0, FAILURES, FAIL_DENSITY_HIGH,
-    FAIL_DENSITY_LOW, FAIL_DOMAIN, FAIL_DT, N_CONTROL, R_BAD, R_DT, R_STEP, R_T, R_VALUE, REACHED_STOP,
+    FAIL_DENSITY_LOW, FAIL_DT, N_CONTROL, R_BAD, R_DT, R_STEP, R_T, R_VALUE, REACHED_STOP,
     make_integrator,
 )
 from .kernels import SUPPORT, wendland_c2_constant
@@ -29,7 +28,6 @@ from .passes import (
     SURFACE_TENSION_MODELS, Features, make_passes,
 )
 from .scene import KIND_NAMES, build_scene
-from .grid import make_grid_spec
 from .state import CHECKPOINT_ARRAYS, State
 from .surface import pair_stiffness_time_step, pair_strength
 
@@ -451,9 +449,7 @@ class Simulation:
             cause += f" (rho = {self.report[R_VALUE]:.1f} kg/m^3, bound {bound} rho0)"
         if status == FAIL_DT:
             text = f"{cause} (dt = {self.report[R_DT]:.3g} s)"
-        elif status == FAIL_DOMAIN:
-            text = self._particle_text(cause, row)  # rows were not reordered: row indexes the state
-        else:
+        else:  # a domain failure stops before the reorder, so the row still indexes the state
             text = self._particle_text(cause, row)
         keep = f"; last good checkpoint: {self.checkpoint_path}" if self.checkpoint_path.exists() else ""
         raise SimulationError(f"run stopped at {where}: {text}{keep}; frames kept in {self.run_path}")

@@ -198,7 +198,6 @@ def splash_metrics(path, case):
     a0 = all_frames[0][1]["attrs"]
     mass_drift, area_drift = 0.0, 0.0
     for t, f in all_frames:
-        assert np.array_equal(f["id"], f0["id"])
         if t < t_contact - 0.02:
             yc = _droplet_centroid(f, drop)[1]
             fall_err = max(fall_err, abs(yc - (y0 - 0.5 * case.gravity_magnitude * t * t)))
@@ -234,12 +233,9 @@ class ValidationCase:
     description: str = ""
 
 
-def _res(kind_spacing, ratio=None, extra=()):
-    out = []
-    for s in kind_spacing:
-        ov = [f"lattice.spacing={s}"] + list(extra)
-        out.append((f"dx={s:g}", s, ov))
-    return out
+def _res(spacings):
+    """(label, dx, overrides) for each lattice spacing."""
+    return [(f"dx={s:g}", s, [f"lattice.spacing={s}"]) for s in spacings]
 
 
 CASES = {

@@ -1,13 +1,10 @@
 """The command line: bad input gives one line and exit status 2, never a traceback;
 interrupts and kills lose nothing past the last checkpoint."""
-import os
 import signal
 import subprocess
 import sys
 import time
 
-import h5py
-import numpy as np
 import pytest
 from click.testing import CliRunner
 

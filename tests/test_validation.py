@@ -3,7 +3,6 @@ just above the value measured at that resolution, so a real regression fails.
 The full-resolution runs are `sphnb validate` benchmark runs, not tests."""
 import math
 
-import numpy as np
 import pytest
 
 from sphnb.validation import CASES, convergence_order, run_one
