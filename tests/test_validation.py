@@ -46,3 +46,30 @@ def test_convergence_order_fit():
     records = [{"dx": dx, "error": 3.0 * dx ** 2, "status": "ok"} for dx in (0.1, 0.05, 0.025)]
     assert convergence_order(records) == pytest.approx(2.0)
     assert math.isnan(convergence_order(records[:1]))
+
+
+def at(name, scheme, label, tmp_path):
+    v = CASES[name]
+    res = next(r for r in v.resolutions if r[0] == label)
+    r = run_one(v, res, scheme, tmp_path)
+    assert r["status"] == "ok", r["status"]
+    return r["metrics"]
+
+
+@pytest.mark.slow
+def test_hydrostatic_target_at_fine_resolution(tmp_path):
+    """dx = 0.01 m: measured mean interior error 0.95 % (limited), 0.50 % (classic); target 1 %."""
+    assert at("hydrostatic", "riemann-limited", "dx=0.01", tmp_path)["pressure_error_mean"] < 0.01
+    assert at("hydrostatic", "classic", "dx=0.01", tmp_path / "c")["pressure_error_mean"] < 0.006
+
+
+@pytest.mark.slow
+def test_dam_break_target_classic(tmp_path):
+    """a/dx = 40, classic: measured front RMS 3.9 % of the data range; target 5 %."""
+    assert at("dam_break", "classic", "dx=0.00625", tmp_path)["front_rms_relative"] < 0.05
+
+
+@pytest.mark.slow
+def test_laplace_target_csf(tmp_path):
+    """R/dx = 15, CSF: measured sigma error 1.6 %; target 5 %."""
+    assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.05
