@@ -68,6 +68,7 @@ from .kernels import wendland_dw_over_r, wendland_w
 from .physics import (
     lennard_jones_wall,
     monaghan_viscosity,
+    morris_viscosity_factor,
     pair_surface_force,
     riemann_acoustic,
     riemann_limited,
@@ -253,7 +254,6 @@ def make_passes(features: Features, cache=True):
         alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         lx, ly = prm[P_LX], prm[P_LY]
-        eta2 = 0.01 * h * h
         s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
         xi = x[i, 0]
         yi = x[i, 1]
@@ -319,7 +319,7 @@ def make_passes(features: Features, cache=True):
             s_ax += fp * gradx
             s_ay += fp * grady
             if USE_VISC:
-                fv = 2.0 * mu * vol_j * inv_rhoi * fw * r2 / (r2 + eta2)
+                fv = morris_viscosity_factor(mj, mu, mu, rhoi, rhoj, fw * r2, r2, h)
                 s_ax += fv * (vix - vjx)
                 s_ay += fv * (viy - vjy)
             if USE_XSPH and kj == 0:

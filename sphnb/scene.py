@@ -19,6 +19,7 @@ import numpy as np
 
 from .grid import make_grid_spec
 from .kernels import SUPPORT
+from .physics import hydrostatic_density
 
 FLUID, DUMMY_WALL, REPULSIVE_WALL = 0, 1, 2
 KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary"}
@@ -99,9 +100,7 @@ def hydrostatic_block_density(case, y, top):
     """rho(y) = rho0 (1 + rho0 g (H - y)/B)^(1/gamma) (physics.md, equation of state)."""
     ph = case.physics
     b = ph.rho0 * ph.c0 ** 2 / ph.gamma
-    g = -ph.gravity[1]
-    depth = np.maximum(top - y, 0.0)
-    return ph.rho0 * (1.0 + ph.rho0 * g * depth / b) ** (1.0 / ph.gamma)
+    return hydrostatic_density(np.maximum(top - y, 0.0), ph.rho0, b, ph.gamma, -ph.gravity[1])
 
 
 def dummy_wall_particles(case):

@@ -27,6 +27,7 @@ from .passes import (
     P_NX, P_NY, P_LX, P_LY, P_PB, P_RHO0, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES,
     SURFACE_TENSION_MODELS, Features, make_passes,
 )
+from .physics import tait_elastic_energy, tait_pressure
 from .scene import KIND_NAMES, build_scene
 from .state import CHECKPOINT_ARRAYS, State
 from .surface import pair_stiffness_time_step, pair_strength
@@ -270,7 +271,7 @@ class Simulation:
     def pressure(self):
         ph = self.case.physics
         b = ph.rho0 * ph.c0 ** 2 / ph.gamma
-        return b * ((self.state.rho / ph.rho0) ** ph.gamma - 1.0) + ph.background_pressure
+        return tait_pressure(self.state.rho, ph.rho0, b, ph.gamma) + ph.background_pressure
 
     def diagnostics(self):
         """Mass, fluid area and energies of the fluid (physics.md, "Energy")."""
@@ -280,7 +281,7 @@ class Simulation:
         b = ph.rho0 * ph.c0 ** 2 / ph.gamma
         g = np.asarray(ph.gravity)
         ratio = rho / ph.rho0
-        elastic = b * ((ratio ** (ph.gamma - 1.0) - 1.0) / (ph.rho0 * (ph.gamma - 1.0)) + 1.0 / rho - 1.0 / ph.rho0)
+        elastic = tait_elastic_energy(rho, ph.rho0, b, ph.gamma)
         kinetic = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v)))
         potential = -float(np.sum(m * (x @ g)))
         elastic_total = float(np.sum(m * elastic))

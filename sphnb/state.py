@@ -83,6 +83,3 @@ class State:
     def in_id_order(self):
         """Permutation that puts rows in id order (for output)."""
         return np.argsort(self.pid, kind="stable")
-
-    def fluid(self):
-        return self.kind == 0
