@@ -77,8 +77,8 @@ SCHEMA: dict[str, tuple[str, ...]] = {
     "fluid": ("lower", "upper", "velocity", "hydrostatic", "velocity_field", "amplitude", "velocity_gradient"),
     "droplet": ("centre", "radius", "velocity", "velocity_gradient"),
     "physics": (
-        "rho0", "gamma", "c0", "background_pressure", "gravity", "scheme", "alpha", "beta", "viscosity", "xsph",
-        "shepard_interval", "surface_tension", "surface_tension_model", "surface_tension_range",
+        "rho0", "gamma", "c0", "background_pressure", "shifting", "gravity", "scheme", "alpha", "beta",
+        "viscosity", "xsph", "shepard_interval", "surface_tension", "surface_tension_model", "surface_tension_range",
         "surface_tension_calibration",
     ),
     "time": ("end", "cfl", "dt", "max_steps"),
@@ -395,6 +395,10 @@ class Physics:
     #: constant added to the Tait pressure (Pa); keeps closed flows (Taylor-Green) out of
     #: negative pressure and the tensile instability. Must stay 0 with a free surface.
     background_pressure: float = 0.0
+    #: particle-shifting coefficient A (0: off): the particles drift with the extra
+    #: velocity -A h U sum_j [1 + 0.2 (W_ij/W(dx))^4] V_j grad_i W_ij, U the reference
+    #: speed (Sun et al. 2017, delta-plus SPH, whose choice corresponds to A = 4)
+    shifting: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -731,6 +735,12 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
             "surface (tank.periodic = [true, true] and no droplets): at a free surface it would push "
             "the particles apart"
         )
+    if physics.shifting > 0 and not (all(tank.periodic) and not droplets):
+        physics_table.fail(
+            f"physics.shifting = {physics.shifting!r} is only validated for flows without a free surface "
+            "(tank.periodic = [true, true] and no droplets): in the dam break it slowed the column's "
+            "drainage (docs/validation.md)"
+        )
 
     if physics.c0_auto:
         speed = _reference_speed(tank.width, fluids, droplets, physics.gravity)
@@ -853,6 +863,7 @@ def _read_physics(t: _Table) -> Physics:
         ),
         surface_tension_model=t.choice("surface_tension_model", "pairwise", SURFACE_TENSION_MODELS),
         background_pressure=t.number("background_pressure", 0.0, lo=0),
+        shifting=t.number("shifting", 0.0, lo=0, hi=50),
     )
 
 

@@ -70,6 +70,7 @@ from .physics import (
     monaghan_viscosity,
     morris_viscosity_factor,
     pair_surface_force,
+    shifting_pair_weight,
     riemann_acoustic,
     riemann_limited,
     tait_density,
@@ -88,8 +89,9 @@ NO_WALL, DUMMY, REPULSIVE = 0, 1, 2
 
 # indices into the parameter array
 (P_H, P_AD, P_SUPPORT2, P_RHO0, P_B, P_GAMMA, P_C0, P_GX, P_GY, P_ALPHA, P_BETA, P_MU, P_XSPH,
- P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY, P_SIGMA, P_PB) = range(24)
-N_PARAMS = 24
+ P_ST_S, P_ST_R, P_LJ_R0, P_LJ_D, P_W0, P_NX, P_NY, P_LX, P_LY, P_SIGMA, P_PB,
+ P_SHIFT, P_SHIFT_MAX, P_W_DX) = range(27)
+N_PARAMS = 27
 # surface-tension models
 PAIRWISE, CSF = 0, 1
 SURFACE_TENSION_MODELS = {"pairwise": PAIRWISE, "csf": CSF}
@@ -100,6 +102,9 @@ CSF_NORMAL_THRESHOLD = 0.1
 CSF_FREE_SURFACE_FACTOR = 1.92
 # CSF: the tangential curvature normalisation needs this share of the isotropic one
 CSF_MIN_TANGENTIAL = 0.1
+# shifting: below this kernel sum C_i = sum_j V_j W_ij a particle is near a free surface,
+# and only the part of its shift along the surface is kept (Sun et al. 2017)
+SHIFT_SURFACE_C = 0.9
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
 
@@ -154,6 +159,7 @@ class Features(NamedTuple):
     shepard: int = 1
     periodic: int = 0  # bit 0: periodic in x, bit 1: periodic in y
     surface_tension_model: int = PAIRWISE  # with surface_tension on: PAIRWISE or CSF
+    shifting: int = 0
 
 
 def make_passes(features: Features, cache=True):
@@ -165,6 +171,7 @@ def make_passes(features: Features, cache=True):
     USE_VISC = bool(features.laminar_viscosity)
     USE_ST = bool(features.surface_tension) and features.surface_tension_model == PAIRWISE  # pair force
     USE_XSPH = bool(features.xsph)
+    USE_SHIFT = bool(features.shifting)
     WALL = features.wall
     PX = bool(features.periodic & 1)
     PY = bool(features.periodic & 2)
@@ -243,7 +250,8 @@ def make_passes(features: Features, cache=True):
     def pair_sums(i, nbr, count, x, v, rho, p, c, m, kind, prm, sums):
         """Add the pair terms of fluid particle i over its listed neighbours to `sums`.
 
-        sums = (sum V_j (v_i - v*).gradW, a_x, a_y, F_x, F_y, xsph_x, xsph_y), with
+        sums = (sum V_j (v_i - v*).gradW, a_x, a_y, F_x, F_y, xsph_x, xsph_y,
+        shifting: sum V_j W_ij, sum V_j gradW, sum V_j [1 + R (W/W(dx))^n] gradW), with
         (p*, v*) from the pair Riemann problem along n = -e_ij, or pair averages
         for the classic scheme (physics.md, "Discrete balance equations").
         Dummy wall neighbours enter with the mirror velocity -v_i. The loop
@@ -254,7 +262,8 @@ def make_passes(features: Features, cache=True):
         alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         lx, ly = prm[P_LX], prm[P_LY]
-        s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
+        w_dx = prm[P_W_DX]
+        s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty = sums
         xi = x[i, 0]
         yi = x[i, 1]
         vix = v[i, 0]
@@ -322,11 +331,20 @@ def make_passes(features: Features, cache=True):
                 fv = morris_viscosity_factor(mj, mu, mu, rhoi, rhoj, fw * r2, r2, h)
                 s_ax += fv * (vix - vjx)
                 s_ay += fv * (viy - vjy)
+            if USE_XSPH or USE_SHIFT:
+                w = wendland_w(r, h, a_d)
             if USE_XSPH and kj == 0:
-                wx = mj / rho_bar * wendland_w(r, h, a_d)
+                wx = mj / rho_bar * w
                 s_xx += wx * (vjx - vix)
                 s_xy += wx * (vjy - viy)
-        return s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy
+            if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
+                s_c += vol_j * w
+                s_gx += vol_j * gradx
+                s_gy += vol_j * grady
+                ws = vol_j * shifting_pair_weight(w, w_dx)
+                s_tx += ws * gradx
+                s_ty += ws * grady
+        return s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty
 
     @jit_inline
     def surface_sums(i, nbr, count, st_nbr, x, kind, prm, fx, fy):
@@ -360,10 +378,33 @@ def make_passes(features: Features, cache=True):
         """All pair terms of particle i over one chunk of its neighbour list."""
         sums = pair_sums(i, nbr, count, x, v, rho, p, c, m, kind, prm, sums)
         if USE_ST:
-            s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = sums
+            s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty = sums
             s_fx, s_fy = surface_sums(i, nbr, count, st_nbr, x, kind, prm, s_fx, s_fy)
-            sums = (s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy)
+            sums = (s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty)
         return sums
+
+    @jit_inline
+    def shifting_velocity(ci, gx, gy, tx, ty, prm):
+        """The shifting drift -A h U [sum_j V_j (1 + R (W/W(dx))^n) gradW] of one particle
+        (physics.shifting_pair_weight), capped at U. Near a free surface (kernel sum
+        C_i below SHIFT_SURFACE_C) its component along the surface normal -gradC is
+        removed, so the surface neither swells nor shrinks."""
+        k = prm[P_SHIFT]
+        ux = -k * tx
+        uy = -k * ty
+        if ci < SHIFT_SURFACE_C:
+            g2 = gx * gx + gy * gy
+            if g2 > 0.0:
+                un = (ux * gx + uy * gy) / g2
+                ux -= un * gx
+                uy -= un * gy
+        cap = prm[P_SHIFT_MAX]
+        u2 = ux * ux + uy * uy
+        if u2 > cap * cap:
+            scale = cap / np.sqrt(u2)
+            ux *= scale
+            uy *= scale
+        return ux, uy
 
     @jit_par
     def fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr):
@@ -393,7 +434,7 @@ def make_passes(features: Features, cache=True):
             st_lst = nbr[tid, 1]
             xi = x[i, 0]
             yi = x[i, 1]
-            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+            sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             count = 0
             ci = cell[i]
             for row in range(-1, 2):
@@ -408,14 +449,20 @@ def make_passes(features: Features, cache=True):
                         if count == cap:
                             sums = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m, kind, prm, sums)
                             count = 0
-            s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy = neighbour_chunk(i, lst, count, st_lst, x, v, rho, p, c, m,
-                                                                        kind, prm, sums)
+            (s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty) = neighbour_chunk(
+                i, lst, count, st_lst, x, v, rho, p, c, m, kind, prm, sums)
             mi = m[i]
             drho[i] = 2.0 * rho[i] * s_rho
             acc[i, 0] = s_ax + gx + s_fx / mi
             acc[i, 1] = s_ay + gy + s_fy / mi
+            # position correction velocity: XSPH and the shifting drift
             xsph[i, 0] = eps * s_xx
             xsph[i, 1] = eps * s_xy
+            if USE_SHIFT:
+                c_i = s_c + mi / rho[i] * prm[P_W0]
+                ux, uy = shifting_velocity(c_i, s_gx, s_gy, s_tx, s_ty, prm)
+                xsph[i, 0] += ux
+                xsph[i, 1] += uy
 
     @jit_par
     def shepard_density(x, rho, m, kind, cell, cell_start, prm, out):
@@ -556,6 +603,7 @@ def make_passes(features: Features, cache=True):
                      ("wall_sound_speed", wall_sound_speed), ("fluid_rates", fluid_rates),
                      ("shepard_density", shepard_density), ("pair_sums", pair_sums),
                      ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk),
+                     ("shifting_velocity", shifting_velocity),
                      ("colour_gradient", colour_gradient), ("csf_acceleration", csf_acceleration)]:
         setattr(ns, name, disk_cached(fn, f"passes.{name}:{tuple(features)}"))
     return ns

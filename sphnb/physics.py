@@ -159,6 +159,26 @@ def pair_surface_potential(r, range_r, strength):
     return -strength * (2.0 * range_r / (3.0 * math.pi)) * (1.0 + math.sin(1.5 * math.pi * r / range_r))
 
 
+# ---------------------------------------------------------------- particle shifting
+
+# Sun, Colagrossi, Marrone & Zhang (2017), the delta-plus SPH shifting:
+#   dr_i = -C Ma (2h)^2 sum_j [1 + R (W_ij / W(dx))^n] grad_i W_ij V_j,   R = 0.2, n = 4,
+# with C the Courant number. With dt = C h / c0 and Ma = U / c0 the shift per step
+# is dt times the velocity -4 U h sum_j [...] (A = 4 below): it scales with the
+# flow's speed everywhere, not with the local |v_i| (Skillen et al. 2013), which
+# would leave the stagnation points, where Taylor-Green's lattice tears, unshifted.
+SHIFT_PAIRING_R = 0.2
+SHIFT_PAIRING_N = 4
+
+
+@jit
+def shifting_pair_weight(w, w_dx):
+    """1 + R (W_ij / W(dx))^n: the anti-pairing weight of the shifting gradient."""
+    q = w / w_dx
+    q2 = q * q
+    return 1.0 + SHIFT_PAIRING_R * q2 * q2
+
+
 # ---------------------------------------------------------------- repulsive boundary particles
 
 

@@ -19,7 +19,7 @@ import numpy as np
 
 from .grid import make_grid_spec
 from .kernels import SUPPORT
-from .physics import hydrostatic_density
+from .physics import hydrostatic_density, tait_density
 
 FLUID, DUMMY_WALL, REPULSIVE_WALL = 0, 1, 2
 KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary"}
@@ -170,6 +170,29 @@ def taylor_green_velocity(amplitude, lower, width, p):
     return amplitude * np.column_stack([-np.cos(k * x) * np.sin(k * y), np.sin(k * x) * np.cos(k * y)])
 
 
+def taylor_green_pressure(amplitude, rho0, lower, width, p):
+    """p = -rho0 A^2/4 (cos 2kx + cos 2ky): the pressure that holds the vortex array in
+    balance (u . grad u = -grad p / rho). Without it the particles start out of
+    equilibrium and the vortices shed their energy into sound waves."""
+    k = 2.0 * math.pi / width
+    x = p[:, 0] - lower[0]
+    y = p[:, 1] - lower[1]
+    return -0.25 * rho0 * amplitude**2 * (np.cos(2.0 * k * x) + np.cos(2.0 * k * y))
+
+
+def block_density(case, block, p):
+    """Initial density of a fluid block: hydrostatic under gravity, the Tait density of
+    the Taylor-Green pressure for that field, rho0 otherwise."""
+    ph = case.physics
+    if block.hydrostatic and ph.gravity[1] < 0.0:
+        return hydrostatic_block_density(case, p[:, 1], block.upper[1])
+    if block.velocity_field == "taylor-green":
+        b = ph.rho0 * ph.c0**2 / ph.gamma
+        width = block.upper[0] - block.lower[0]
+        return tait_density(taylor_green_pressure(block.amplitude, ph.rho0, block.lower, width, p), ph.rho0, b, ph.gamma)
+    return np.full(len(p), ph.rho0)
+
+
 def block_velocity(block, p):
     if block.velocity_field == "taylor-green":
         width = block.upper[0] - block.lower[0]
@@ -188,10 +211,7 @@ def build_scene(case):
         p = block_particles(case, block)
         xs.append(p)
         vs.append(block_velocity(block, p))
-        if block.hydrostatic and ph.gravity[1] < 0.0:
-            rhos.append(hydrostatic_block_density(case, p[:, 1], block.upper[1]))
-        else:
-            rhos.append(np.full(len(p), ph.rho0))
+        rhos.append(block_density(case, block, p))
     for drop in case.droplets:
         p = droplet_particles(case, drop)
         xs.append(p)

@@ -20,11 +20,12 @@ from .integrate import (
     FAIL_DENSITY_LOW, FAIL_DT, N_CONTROL, R_BAD, R_DT, R_STEP, R_T, R_VALUE, REACHED_STOP,
     make_integrator,
 )
-from .kernels import SUPPORT, wendland_c2_constant
+from .kernels import SUPPORT, wendland_c2_constant, wendland_w
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .passes import (
     DUMMY, NO_WALL, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
-    P_NX, P_NY, P_LX, P_LY, P_PB, P_RHO0, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_XSPH, REPULSIVE, SCHEMES,
+    P_NX, P_NY, P_LX, P_LY, P_PB, P_RHO0, P_SHIFT, P_SHIFT_MAX, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_W_DX,
+    P_XSPH, REPULSIVE, SCHEMES,
     SURFACE_TENSION_MODELS, Features, make_passes,
 )
 from .physics import tait_elastic_energy, tait_pressure
@@ -60,6 +61,7 @@ def features_for(case):
         shepard=int(ph.shepard_interval > 0),
         periodic=int(case.tank.periodic[0]) | 2 * int(case.tank.periodic[1]),
         surface_tension_model=SURFACE_TENSION_MODELS[ph.surface_tension_model],
+        shifting=int(ph.shifting > 0.0),
     )
 
 
@@ -88,6 +90,10 @@ def parameters(case, scene, st_strength):
     prm[P_LJ_D] = scene.repulsive_strength
     prm[P_W0] = prm[P_AD]  # W(0) = a_D for Wendland C2
     prm[P_PB] = ph.background_pressure
+    # shifting drift -A h U sum_j [...] V_j grad W (passes.shifting_velocity), capped at U
+    prm[P_SHIFT] = ph.shifting * h * case.reference_speed
+    prm[P_SHIFT_MAX] = case.reference_speed
+    prm[P_W_DX] = wendland_w(case.nearest_spacing, h, prm[P_AD])
     prm[P_NX] = scene.grid.nx
     prm[P_NY] = scene.grid.ny
     prm[P_LX] = case.tank.width

@@ -282,7 +282,7 @@ def run_one(vcase, res, scheme, out_root, threads=None):
     out = Path(out_root) / vcase.name / scheme.replace(" ", "_") / label
     # compile (or load) this feature set first, so the wall time is the run's alone
     warm = Simulation.from_case(case, out_dir=out / "warm-up")
-    warm.run(t_end=1e-9 * case.time.end)
+    warm.run(t_end=1e-9 * case.time.end, overwrite=True)
     sim = Simulation.from_case(case, out_dir=out)
     t0 = time.perf_counter()
     record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx,
@@ -361,27 +361,47 @@ def replot(json_path):
 
 
 def validate(names, out_root, level="full", log=print):
-    """Run the named cases; write <out_root>/validation.json, validation.md and one PNG per case."""
+    """Run the named cases and update the report in <out_root> (validation.json,
+    validation.md, one PNG per case). Records of cases not run this time are kept from
+    an existing validation.json, so re-running one case refreshes only its part."""
     out_root = Path(out_root)
     out_root.mkdir(parents=True, exist_ok=True)
-    all_records, md, orders = [], ["# sphnb validation: error against run time", ""], {}
+    new_records = []
     for name in names:
         vcase = CASES[name]
         resolutions = vcase.resolutions[:1] if level == "quick" else vcase.resolutions
-        records = []
         for scheme in vcase.schemes:
             for res in resolutions:
                 r = run_one(vcase, res, scheme, out_root / "runs")
                 log(f"{name:20s} {scheme:20s} {r['resolution']:10s} {r['wall_s']:7.1f} s  "
                     f"{vcase.primary} = {r['error']:.4g}  {r['status'].split(':')[0]}")
-                records.append(r)
-        table, orders[name] = markdown_table(vcase, records)
+                new_records.append(r)
+    kept = []
+    report = out_root / "validation.json"
+    if report.exists():
+        try:
+            kept = [r for r in json.loads(report.read_text())["records"] if r.get("case") not in names]
+        except (ValueError, KeyError, TypeError):
+            log(f"{report}: not a validation report; it is replaced")
+    return write_report(out_root, kept + new_records)
+
+
+def write_report(out_root, records):
+    """Write validation.json, validation.md and the per-case PNGs for `records`, cases
+    in the order of CASES; returns (records, orders)."""
+    out_root = Path(out_root)
+    md, orders, ordered = ["# sphnb validation: error against run time", ""], {}, []
+    for name, vcase in CASES.items():
+        rs = [r for r in records if r["case"] == name]
+        if not rs:
+            continue
+        table, orders[name] = markdown_table(vcase, rs)
         md.append(table)
         png = out_root / f"{name}.png"
-        plot_error_against_time(vcase, records, png)
+        plot_error_against_time(vcase, rs, png)
         md.append(f"![{name}]({png.name})\n")
-        all_records += records
-    (out_root / "validation.json").write_text(json.dumps({"records": all_records, "orders": orders}, indent=1,
+        ordered += rs
+    (out_root / "validation.json").write_text(json.dumps({"records": ordered, "orders": orders}, indent=1,
                                                          default=float))
     (out_root / "validation.md").write_text("\n".join(md))
-    return all_records, orders
+    return ordered, orders

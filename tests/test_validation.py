@@ -42,6 +42,16 @@ def test_splash_checks_coarse(tmp_path):
     assert 0 < m["energy_dissipated"] < m["droplet_kinetic_at_impact"]
 
 
+def test_taylor_green_coarse(tmp_path):
+    """25 x 25, limited Riemann with shifting: measured decay error 0.269 and L1 error 0.179
+    at t = 2 (without shifting the vortex is lost by t = 0.3: 0.9). The max speed decays
+    monotonically and stays below the analytic U e^(bt) (the scheme's dissipation)."""
+    m = coarse("taylor_green", "riemann-limited", tmp_path)
+    assert m["decay_error_t2"] < 0.30
+    assert m["l1_error_t2"] < 0.20
+    assert all(b < a for a, b in zip(m["max_speed"], m["max_speed"][1:]))
+
+
 def test_convergence_order_fit():
     records = [{"dx": dx, "error": 3.0 * dx ** 2, "status": "ok"} for dx in (0.1, 0.05, 0.025)]
     assert convergence_order(records) == pytest.approx(2.0)
@@ -73,3 +83,13 @@ def test_dam_break_target_classic(tmp_path):
 def test_laplace_target_csf(tmp_path):
     """R/dx = 15, CSF: measured sigma error 1.6 %; target 5 %."""
     assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.05
+
+
+@pytest.mark.slow
+def test_taylor_green_target_at_100_squared(tmp_path):
+    """100 x 100: measured decay error at t = 2 of 0.04 % (limited) and 3.6 % (classic),
+    L1 error 0.37 % and 2.2 %; target 5 %."""
+    m = at("taylor_green", "riemann-limited", "dx=0.01", tmp_path)
+    assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.02
+    m = at("taylor_green", "classic", "dx=0.01", tmp_path / "c")
+    assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.05

@@ -1,0 +1,116 @@
+"""Particle shifting (physics.shifting_pair_weight, passes.shifting_velocity): it vanishes on
+a perfect lattice, it evens out a disordered one without touching the velocities, and the
+case loader keeps it to flows without a free surface, where it is validated."""
+import numpy as np
+import pytest
+
+from sphnb.case import CaseError, parse_case
+from sphnb.kernels import wendland_c2_constant
+from sphnb.physics import shifting_pair_weight
+from sphnb.solver import Simulation
+
+BOX = """
+[case]
+name = "shift_box"
+[tank]
+width = 0.4
+height = 0.4
+periodic = [true, true]
+[lattice]
+kind = "square"
+spacing = 0.02
+[smoothing]
+ratio = 2.0
+[[fluid]]
+lower = [0.0, 0.0]
+upper = [0.4, 0.4]
+hydrostatic = false
+velocity = [1.0, 0.0]
+[physics]
+gravity = [0.0, 0.0]
+c0 = 10.0
+scheme = "classic"
+alpha = 0.0
+xsph = 0.0
+shepard_interval = 0
+shifting = {shifting}
+[time]
+end = 0.1
+[output]
+interval = 0.1
+"""
+
+
+def kernel_sums(x, h, length):
+    """C_i = sum_j V_j W_ij (self included) by brute force with minimum images, V = dx^2."""
+    d = x[:, None, :] - x[None, :, :]
+    d -= length * np.round(d / length)
+    q = np.sqrt((d ** 2).sum(-1)) / h
+    w = np.where(q < 2.0, (1 - q / 2) ** 4 * (2 * q + 1), 0.0) * wendland_c2_constant(h, 2)
+    return w.sum(1) * 0.02 ** 2
+
+
+def box(tmp_path, shifting, perturb=0.0):
+    sim = Simulation.from_case(parse_case(BOX.format(shifting=shifting)), out_dir=tmp_path)
+    s = sim.state
+    if perturb:
+        rng = np.random.default_rng(7)
+        s.x[:] = (s.x + rng.uniform(-perturb, perturb, s.x.shape)) % 0.4
+    sim.initialise()
+    return sim
+
+
+def test_shift_vanishes_on_a_perfect_lattice(tmp_path):
+    s = box(tmp_path, 4.0).state
+    assert np.max(np.abs(s.xsph)) < 1e-12
+
+
+def test_pairing_weight():
+    """1 + 0.2 (W/W(dx))^4: 1 far out, 1.2 at the lattice spacing."""
+    assert shifting_pair_weight(0.0, 2.0) == 1.0
+    assert shifting_pair_weight(2.0, 2.0) == pytest.approx(1.2)
+
+
+def test_shifting_evens_out_a_disordered_lattice(tmp_path):
+    """A lattice perturbed by +-0.3 dx that drifts uniformly: no pair force acts (v_ij = 0,
+    p = 0), so only the shift moves the particles relative to each other. With A = 4 it
+    cut the spread of the kernel sums C_i from 0.039 to 0.0007 in 0.1 s (measured);
+    without it the configuration only translates. The velocities stay untouched."""
+    spreads = {}
+    for a in (0.0, 4.0):
+        sim = box(tmp_path / f"A{a}", a, perturb=0.006)
+        h = sim.case.h
+        before = np.std(kernel_sums(sim.state.x, h, 0.4))
+        sim.run()
+        s = sim.state
+        spreads[a] = (before, np.std(kernel_sums(s.x, h, 0.4)))
+        assert np.allclose(s.v, [1.0, 0.0], atol=1e-12)
+    assert spreads[0.0][1] == pytest.approx(spreads[0.0][0], rel=1e-6)
+    assert spreads[4.0][0] > 0.03
+    assert spreads[4.0][1] < 0.05 * spreads[4.0][0]
+
+
+def test_shifting_is_refused_with_a_free_surface():
+    text = BOX.format(shifting=4.0).replace("periodic = [true, true]", "periodic = [true, false]")
+    with pytest.raises(CaseError, match="physics.shifting"):
+        parse_case(text)
+
+
+def test_taylor_green_starts_with_its_pressure_field():
+    """The initial density is the Tait density of p = -rho0 U^2/4 (cos 4 pi x + cos 4 pi y),
+    the pressure that balances u . grad u; masses follow, so sum m/rho is the box area."""
+    from sphnb.case import load_case
+    from sphnb.physics import tait_pressure
+    from sphnb.scene import build_scene
+
+    from conftest import CONFIGS
+
+    case = load_case(CONFIGS / "validation" / "taylor_green.toml", overrides=["lattice.spacing=0.05"])
+    sc = build_scene(case)
+    ph = case.physics
+    p = tait_pressure(sc.rho, ph.rho0, ph.rho0 * ph.c0 ** 2 / ph.gamma, ph.gamma)
+    x, y = sc.x.T
+    exact = -0.25 * ph.rho0 * (np.cos(4 * np.pi * x) + np.cos(4 * np.pi * y))
+    assert 450 < np.max(np.abs(exact)) <= 500  # the cell-centred lattice misses the extrema
+    assert np.allclose(p, exact, rtol=0, atol=1e-9)
+    assert np.sum(sc.m / sc.rho) == pytest.approx(1.0, rel=1e-12)
