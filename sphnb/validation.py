@@ -166,24 +166,59 @@ def oscillation_metrics(path, case):
         ss.append(float(m @ (d[:, 0] ** 2 - d[:, 1] ** 2) / m.sum()))
     ts, ss = np.asarray(ts), np.asarray(ss)
     ss = ss - ss[0]  # the lattice's own anisotropy is not deformation
-    crossings = []
-    for k in range(1, len(ss)):
-        if ss[k - 1] == 0.0 and k == 1:
-            continue
-        if ss[k - 1] * ss[k] < 0.0:
-            crossings.append(ts[k - 1] - ss[k - 1] * (ts[k] - ts[k - 1]) / (ss[k] - ss[k - 1]))
     drop = case.droplets[0]
     theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius)
     out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist()}
-    if len(crossings) >= 2:
-        period = 2.0 * float(np.mean(np.diff(crossings)))
-        out.update(period=period, period_error=abs(period / theory - 1.0))
-        peaks = [np.max(np.abs(ss[(ts > a) & (ts < b)])) for a, b in zip(crossings[:-1], crossings[1:])]
-        if len(peaks) >= 2 and peaks[0] > 0:
-            out["decay_rate"] = float(-np.log(peaks[-1] / peaks[0]) / (0.5 * period * (len(peaks) - 1)))
-    else:
-        out.update(period=math.nan, period_error=math.inf)
+    fit = fit_damped_oscillation(ts, ss, 2.0 * math.pi / theory)
+    out.update(fit)
+    out["periods_recorded"] = float((ts[-1] - ts[0]) / fit["period"]) if fit["period"] > 0 else 0.0
+    if fit["fit_r2"] >= OSCILLATION_MIN_R2 and out["periods_recorded"] >= OSCILLATION_MIN_PERIODS:
+        out["period_error"] = abs(fit["period"] / theory - 1.0)
+    else:  # noise or a drift, not a mode-2 oscillation: no period to compare
+        out["period_error"] = math.inf
     return out
+
+
+# a deformation history counts as a mode-2 oscillation when the damped cosine explains
+# this share of its variance
+OSCILLATION_MIN_R2 = 0.9
+# ... and when the record holds at least this many fitted periods (a slow drift fits too)
+OSCILLATION_MIN_PERIODS = 1.5
+
+
+def fit_damped_oscillation(t, s, omega_guess):
+    """Least-squares fit s(t) = e^(-lambda t) (a cos wt + b sin wt) + c.
+
+    For each (w, lambda) on a grid (w from 0.3 to 3 times the guess, lambda from -2 to
+    10 times the guess's inviscid scale) the amplitudes are linear; the best pair is
+    refined on a finer grid around it. Returns period, decay_rate, amplitude and
+    fit_r2 (share of the variance of s explained). Zero crossings alone were misled by
+    high-frequency lattice noise (docs/validation.md)."""
+    var = float(np.sum((s - s.mean()) ** 2))
+    if var == 0.0 or len(t) < 8:
+        return {"period": math.nan, "decay_rate": math.nan, "amplitude": 0.0, "fit_r2": 0.0}
+
+    def residual(w, lam):
+        e = np.exp(-lam * t)
+        basis = np.column_stack([e * np.cos(w * t), e * np.sin(w * t), np.ones_like(t)])
+        coef, *_ = np.linalg.lstsq(basis, s, rcond=None)
+        return float(np.sum((basis @ coef - s) ** 2)), coef
+
+    best = None
+    ws = np.linspace(0.3, 3.0, 271) * omega_guess
+    lams = np.linspace(-0.2, 1.0, 61) * omega_guess
+    for _ in range(3):
+        for w in ws:
+            for lam in lams:
+                r, coef = residual(w, lam)
+                if best is None or r < best[0]:
+                    best = (r, w, lam, coef)
+        dw, dl = ws[1] - ws[0], lams[1] - lams[0]
+        ws = np.linspace(best[1] - dw, best[1] + dw, 41)
+        lams = np.linspace(best[2] - dl, best[2] + dl, 41)
+    r, w, lam, coef = best
+    return {"period": float(2.0 * math.pi / w), "decay_rate": float(lam),
+            "amplitude": float(math.hypot(coef[0], coef[1])), "fit_r2": 1.0 - r / var}
 
 
 def splash_metrics(path, case):

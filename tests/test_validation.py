@@ -3,6 +3,7 @@ just above the value measured at that resolution, so a real regression fails.
 The full-resolution runs are `sphnb validate` benchmark runs, not tests."""
 import math
 
+import numpy as np
 import pytest
 
 from sphnb.validation import CASES, convergence_order, run_one
@@ -93,3 +94,20 @@ def test_taylor_green_target_at_100_squared(tmp_path):
     assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.02
     m = at("taylor_green", "classic", "dx=0.01", tmp_path / "c")
     assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.05
+
+
+def test_oscillation_fit_recovers_a_damped_cosine_and_rejects_a_drift():
+    """The mode-2 metric fits e^(-lambda t)(a cos wt + b sin wt) + c; zero crossings were
+    fooled by lattice noise. A noisy damped cosine comes back to 0.5 %; a slow drift
+    (less than 1.5 fitted periods) is not reported as an oscillation."""
+    from sphnb.validation import OSCILLATION_MIN_R2, fit_damped_oscillation
+
+    t = np.linspace(0.0, 3.0, 301)
+    rng = np.random.default_rng(1)
+    s = 1e-3 * np.exp(-0.3 * t) * np.sin(2 * np.pi * t / 0.8) + 2e-5 * rng.normal(size=t.size)
+    fit = fit_damped_oscillation(t, s, 2 * np.pi / 0.75)
+    assert fit["period"] == pytest.approx(0.8, rel=0.005)
+    assert fit["decay_rate"] == pytest.approx(0.3, abs=0.03)
+    assert fit["fit_r2"] > OSCILLATION_MIN_R2
+    drift = fit_damped_oscillation(t, 1e-3 * t ** 2, 2 * np.pi / 0.75)
+    assert (t[-1] / drift["period"] < 1.5) or drift["fit_r2"] < OSCILLATION_MIN_R2
