@@ -1,0 +1,104 @@
+"""numba threading layers on a shared machine: time per step idle and with a competing process.
+
+    python benchmarks/threading_layers.py [--case configs/splash.toml] [--steps 200]
+
+Each variant runs in a fresh interpreter (the threading layer and the OpenMP wait
+policy are fixed at start-up): it advances the case to --warm seconds, then times
+--steps steps on 2 threads, once with the machine to itself and once while a busy
+loop occupies one core (what a shared laptop or CI runner does to a solver).
+OpenMP threads that spin-wait for each other stall when a core is taken away; the
+passive wait policy makes them sleep at once, GOMP_SPINCOUNT after that many spins
+(libgomp's default is 300000 without OMP_WAIT_POLICY). sphnb sets GOMP_SPINCOUNT=3000
+unless the user set either (sphnb/__init__.py). Prints a table and writes JSON.
+"""
+import argparse
+import json
+import os
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+SNIPPET = """
+import sys, time, tempfile
+import numba as nb
+from sphnb.case import load_case
+from sphnb.solver import Simulation
+case, warm, steps = sys.argv[1], float(sys.argv[2]), int(sys.argv[3])
+with tempfile.TemporaryDirectory() as out:
+    sim = Simulation.from_case(load_case(case), out_dir=out)
+    sim.initialise()
+    nb.set_num_threads(2)
+    sim.advance(warm, 10**6)
+    open(sys.argv[4], "w").close()  # ready: the parent may start the competitor
+    time.sleep(0.5)
+    t = time.perf_counter()
+    s0 = sim.state.step
+    sim.advance(1e9, steps)
+    wall = time.perf_counter() - t
+    print(nb.threading_layer(), 1e3 * wall / (sim.state.step - s0))
+"""
+
+VARIANTS = {
+    "omp, libgomp's default spinning": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "300000"},
+    "omp, OMP_WAIT_POLICY=passive": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "PASSIVE"},
+    "omp, GOMP_SPINCOUNT=1000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "1000"},
+    "omp, GOMP_SPINCOUNT=3000 (sphnb's default)": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "3000"},
+    "omp, GOMP_SPINCOUNT=10000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "10000"},
+    "workqueue": {"NUMBA_THREADING_LAYER": "workqueue"},
+}
+
+
+def measure(case, warm, steps, env_extra, contended):
+    env = {k: v for k, v in os.environ.items() if k not in ("OMP_WAIT_POLICY", "GOMP_SPINCOUNT", "NUMBA_THREADING_LAYER")}
+    env.update(env_extra)
+    ready = Path(f"/tmp/sphnb-threading-ready-{os.getpid()}")
+    ready.unlink(missing_ok=True)
+    proc = subprocess.Popen([sys.executable, "-c", SNIPPET, case, str(warm), str(steps), str(ready)], env=env,
+                            cwd=ROOT, stdout=subprocess.PIPE, text=True)
+    burner = None
+    try:
+        while not ready.exists() and proc.poll() is None:
+            time.sleep(0.05)
+        if contended:
+            burner = subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        out, _ = proc.communicate()
+    finally:
+        if burner is not None:
+            burner.kill()
+            burner.wait()
+        ready.unlink(missing_ok=True)
+    if proc.returncode != 0:
+        raise SystemExit(f"variant {env_extra} failed")
+    layer, ms = out.split()[-2:]
+    return layer, float(ms)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
+    ap.add_argument("--warm", type=float, default=0.05)
+    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/threading_layers.json"))
+    a = ap.parse_args()
+    rows = []
+    for name, env in VARIANTS.items():
+        layer, idle = measure(a.case, a.warm, a.steps, env, contended=False)
+        _, busy = measure(a.case, a.warm, a.steps, env, contended=True)
+        rows.append({"variant": name, "layer": layer, "idle_ms_per_step": idle, "contended_ms_per_step": busy})
+    print(f"case {a.case}, 2 threads, {a.steps} steps after t = {a.warm} s; contended = one busy-loop process alongside")
+    print()
+    print("| variant | layer | idle (ms/step) | contended (ms/step) | contended / idle |")
+    print("|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['variant']} | {r['layer']} | {r['idle_ms_per_step']:.2f} | {r['contended_ms_per_step']:.2f} | "
+              f"{r['contended_ms_per_step'] / r['idle_ms_per_step']:.1f}x |")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps({"case": a.case, "steps": a.steps, "rows": rows}, indent=2))
+    print(f"JSON: {a.json}")
+
+
+if __name__ == "__main__":
+    main()
