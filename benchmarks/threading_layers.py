@@ -19,6 +19,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 
 SNIPPET = """
@@ -44,9 +46,8 @@ with tempfile.TemporaryDirectory() as out:
 VARIANTS = {
     "omp, libgomp's default spinning": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "300000"},
     "omp, OMP_WAIT_POLICY=passive": {"NUMBA_THREADING_LAYER": "omp", "OMP_WAIT_POLICY": "PASSIVE"},
-    "omp, GOMP_SPINCOUNT=1000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "1000"},
-    "omp, GOMP_SPINCOUNT=3000 (sphnb's default)": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "3000"},
-    "omp, GOMP_SPINCOUNT=10000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "10000"},
+    "omp, GOMP_SPINCOUNT=3000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "3000"},
+    "omp, GOMP_SPINCOUNT=30000": {"NUMBA_THREADING_LAYER": "omp", "GOMP_SPINCOUNT": "30000"},
     "workqueue": {"NUMBA_THREADING_LAYER": "workqueue"},
 }
 
@@ -79,16 +80,23 @@ def measure(case, warm, steps, env_extra, contended):
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
-    ap.add_argument("--warm", type=float, default=0.05)
-    ap.add_argument("--steps", type=int, default=200)
+    ap.add_argument("--warm", type=float, default=0.45)
+    ap.add_argument("--steps", type=int, default=400)
+    ap.add_argument("--repeat", type=int, default=3, help="runs per variant and load; the median is reported")
+    ap.add_argument("--variants", default="", help="comma-separated subset of the variant names' first words")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/threading_layers.json"))
     a = ap.parse_args()
     rows = []
     for name, env in VARIANTS.items():
-        layer, idle = measure(a.case, a.warm, a.steps, env, contended=False)
-        _, busy = measure(a.case, a.warm, a.steps, env, contended=True)
-        rows.append({"variant": name, "layer": layer, "idle_ms_per_step": idle, "contended_ms_per_step": busy})
-    print(f"case {a.case}, 2 threads, {a.steps} steps after t = {a.warm} s; contended = one busy-loop process alongside")
+        idle, busy = [], []
+        for _ in range(a.repeat):  # interleaved, so a slow spell of the machine hits both
+            layer, ms = measure(a.case, a.warm, a.steps, env, contended=False)
+            idle.append(ms)
+            busy.append(measure(a.case, a.warm, a.steps, env, contended=True)[1])
+        rows.append({"variant": name, "layer": layer, "idle_ms_per_step": float(np.median(idle)),
+                     "contended_ms_per_step": float(np.median(busy)), "idle_runs": idle, "contended_runs": busy})
+    print(f"case {a.case}, 2 threads, {a.steps} steps after t = {a.warm} s, median of {a.repeat} runs; "
+          "contended = one busy-loop process alongside")
     print()
     print("| variant | layer | idle (ms/step) | contended (ms/step) | contended / idle |")
     print("|---|---|---|---|---|")

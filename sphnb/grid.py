@@ -1,15 +1,20 @@
 """Linked-cell neighbour grid built by counting sort.
 
 Particles are binned into square cells whose side is at least the kernel
-support 2h, then the particle arrays are physically reordered into cell order
-(a gather), so that the neighbours of a particle lie in three contiguous index
-ranges: one per row of the 3 x 3 block of cells around it. The grid carries one
-empty padding cell on every side, so the block never needs bounds checks.
+support 2h divided by REACH, then the particle arrays are physically reordered
+into cell order (a gather), so that the neighbours of a particle lie in 2 REACH + 1
+contiguous index ranges: one per row of the block of (2 REACH + 1)^2 cells around
+it. The grid carries REACH empty padding cells on every side, so the block never
+needs bounds checks.
+
+With REACH = 2 (cells of half the support) the 5 x 5 block covers 25 (h)^2 against
+the 36 h^2 of a 3 x 3 block of full-support cells, for the 4 pi h^2 of the support
+disc: a third fewer candidates to test (benchmarks/throughput.py).
 
 The grid geometry is fixed for a run (the tank does not move): `GridSpec` holds
 the origin, the cell sizes and the cell counts. Along a periodic axis the cells
-tile the period exactly (at least three of them), the padding cells stay empty,
-and the passes wrap cell indices and use minimum-image separations.
+tile the period exactly (at least 2 REACH + 1 of them), the padding cells stay
+empty, and the passes wrap cell indices and use minimum-image separations.
 """
 from dataclasses import dataclass
 
@@ -17,14 +22,16 @@ import numba as nb
 import numpy as np
 
 OUT_OF_DOMAIN = -1
+#: cells per kernel support: neighbours lie within REACH cells in each direction
+REACH = 2
 
 
 @dataclass(frozen=True)
 class GridSpec:
     origin: tuple  # lower-left corner of the valid domain (m)
     upper: tuple  # upper-right corner of the valid domain (m)
-    cell: tuple  # cell sides (m) in x and y, each >= kernel support
-    nx: int  # cells per row, including the two padding cells
+    cell: tuple  # cell sides (m) in x and y, each >= kernel support / REACH
+    nx: int  # cells per row, including the REACH padding cells on each side
     ny: int
     periodic: tuple = (False, False)
 
@@ -34,21 +41,24 @@ class GridSpec:
 
 
 def make_grid_spec(lower, upper, support, periodic=(False, False)):
-    """Cells of side >= `support` covering [lower, upper], plus one padding cell per side.
+    """Cells of side >= `support` / REACH covering [lower, upper], plus REACH padding
+    cells per side.
 
-    A periodic axis must span at least three cells, so that the 3 x 3 block
-    around a cell never holds the same cell twice.
+    A periodic axis must span at least 2 REACH + 1 cells, so that the block around
+    a cell never holds the same cell twice.
     """
     lower = np.asarray(lower, dtype=np.float64)
     upper = np.asarray(upper, dtype=np.float64)
     extent = upper - lower
-    counts = np.maximum(np.floor(extent / support).astype(np.int64), 1)
+    side = support / REACH
+    counts = np.maximum(np.floor(extent / side).astype(np.int64), 1)
     cells = []
     for axis in range(2):
         if periodic[axis]:
-            if counts[axis] < 3:
-                raise ValueError(f"a periodic length of {extent[axis]:g} m holds fewer than 3 kernel supports "
-                                 f"({support:g} m): make the domain longer or h smaller")
+            if counts[axis] < 2 * REACH + 1:
+                raise ValueError(f"a periodic length of {extent[axis]:g} m holds fewer than "
+                                 f"{(2 * REACH + 1) / REACH:g} kernel supports ({support:g} m): make the domain "
+                                 "longer or h smaller")
             cells.append(float(extent[axis] / counts[axis]))
         else:
             cells.append(float(np.max(extent / counts)))
@@ -57,8 +67,8 @@ def make_grid_spec(lower, upper, support, periodic=(False, False)):
         origin=(float(lower[0]), float(lower[1])),
         upper=(float(upper[0]), float(upper[1])),
         cell=(cells[0], cells[1]),
-        nx=int(counts[0]) + 2,
-        ny=int(counts[1]) + 2,
+        nx=int(counts[0]) + 2 * REACH,
+        ny=int(counts[1]) + 2 * REACH,
         periodic=(bool(periodic[0]), bool(periodic[1])),
     )
 
@@ -70,8 +80,8 @@ def assign_cells(x, ox, oy, ux, uy, inv_cx, inv_cy, nx, cell_of):
         xi = x[i, 0]
         yi = x[i, 1]
         if xi >= ox and xi < ux and yi >= oy and yi < uy:
-            cx = int((xi - ox) * inv_cx) + 1
-            cy = int((yi - oy) * inv_cy) + 1
+            cx = int((xi - ox) * inv_cx) + REACH
+            cy = int((yi - oy) * inv_cy) + REACH
             cell_of[i] = cy * nx + cx
         else:  # also catches NaN, for which every comparison is false
             cell_of[i] = OUT_OF_DOMAIN
@@ -127,33 +137,35 @@ def gather(a, order, tmp):
 
 @nb.njit(inline="always", cache=True)
 def neighbour_span(ci, row, seg, nx, ny, px, py):
-    """Cells [a, b) of the 3 x 3 block around cell ci, by row (-1, 0, 1) and segment.
+    """Cells [a, b) of the block around cell ci, by row (-REACH to REACH) and segment.
 
-    Without periodicity, segment 0 is the whole contiguous row of three cells
-    (padding cells make it safe at the edges) and segment 1 is empty. Along a
-    periodic x a row that wraps splits into the in-range cells (segment 0) and
-    the cell from the opposite side (segment 1); a periodic y wraps the row.
+    Without periodicity, segment 0 is the whole contiguous row of 2 REACH + 1
+    cells (the padding makes it safe at the edges) and segment 1 is empty. Along
+    a periodic x a row that wraps splits into its in-range cells (segment 0) and
+    the cells from the opposite side (segment 1); a periodic y wraps the row.
     """
     cy = ci // nx
     cx = ci - cy * nx
     ry = cy + row
     if py:
-        if ry == 0:
-            ry = ny - 2
-        elif ry == ny - 1:
-            ry = 1
+        n_real_y = ny - 2 * REACH
+        if ry < REACH:
+            ry += n_real_y
+        elif ry >= ny - REACH:
+            ry -= n_real_y
     base = ry * nx
     if not px:
         if seg == 0:
-            return base + cx - 1, base + cx + 2
+            return base + cx - REACH, base + cx + REACH + 1
         return 0, 0
-    last = nx - 2  # the last real cell of a row
+    first = REACH  # the first and last real cells of a row
+    last = nx - REACH - 1
     if seg == 0:
-        return base + max(cx - 1, 1), base + min(cx + 1, last) + 1
-    if cx == 1:
-        return base + last, base + last + 1
-    if cx == last:
-        return base + 1, base + 2
+        return base + max(cx - REACH, first), base + min(cx + REACH, last) + 1
+    if cx - REACH < first:  # the row runs off the left: its rest is at the right end
+        return base + last + 1 - (first - (cx - REACH)), base + last + 1
+    if cx + REACH > last:  # ... off the right: its rest is at the left end
+        return base + first, base + first + (cx + REACH - last)
     return 0, 0
 
 
@@ -184,7 +196,7 @@ def _grid_pairs(x, cell_sorted, cell_start, nx, ny, px, py, lx, ly, radius, out)
     r2max = radius * radius
     for i in range(x.shape[0]):
         c = cell_sorted[i]
-        for row in range(-1, 2):
+        for row in range(-REACH, REACH + 1):
             for seg in range(2):
                 a, b = neighbour_span(c, row, seg, nx, ny, px, py)
                 for j in range(cell_start[a], cell_start[b]):

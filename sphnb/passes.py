@@ -63,7 +63,7 @@ import numba as nb
 import numpy as np
 from numba.core.caching import FunctionCache, NullCache
 
-from .grid import minimum_image, neighbour_span
+from .grid import REACH, minimum_image, neighbour_span
 from .kernels import wendland_dw_over_r, wendland_w
 from .physics import (
     lennard_jones_wall,
@@ -214,7 +214,7 @@ def make_passes(features: Features, cache=True):
             shx = 0.0
             shy = 0.0
             ci = cell[i]
-            for row in range(-1, 2):
+            for row in range(-REACH, REACH + 1):
                 for seg in range(N_SEGMENTS):
                     first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
                     for j in range(cell_start[first], cell_start[end]):
@@ -414,7 +414,7 @@ def make_passes(features: Features, cache=True):
         Momentum:   dv_i/dt = -2 sum_j m_j p*_ij/(rho_i rho_j) grad_i W_ij
                               - sum_j m_j Pi_ij grad_i W_ij + g + sum_j F_ij/m_i
         Each thread first lists the candidates inside the support without a
-        branch (a third of the 3 x 3 cell candidates), in its own row of `nbr`,
+        branch (about half of the 5 x 5 block's candidates), in its own row of `nbr`,
         then runs the pair terms over that list: the unpredictable distance
         test no longer guards the expensive part. A full list is flushed early.
         """
@@ -437,7 +437,7 @@ def make_passes(features: Features, cache=True):
             sums = (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
             count = 0
             ci = cell[i]
-            for row in range(-1, 2):
+            for row in range(-REACH, REACH + 1):
                 for seg in range(N_SEGMENTS):
                     first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
                     for j in range(cell_start[first], cell_start[end]):
@@ -483,7 +483,7 @@ def make_passes(features: Features, cache=True):
             num = m[i] * w0
             den = m[i] / rho[i] * w0
             ci = cell[i]
-            for row in range(-1, 2):
+            for row in range(-REACH, REACH + 1):
                 for seg in range(N_SEGMENTS):
                     first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
                     for j in range(cell_start[first], cell_start[end]):
@@ -516,7 +516,7 @@ def make_passes(features: Features, cache=True):
                 xi = x[i, 0]
                 yi = x[i, 1]
                 ci = cell[i]
-                for row in range(-1, 2):
+                for row in range(-REACH, REACH + 1):
                     for seg in range(N_SEGMENTS):
                         first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
                         for j in range(cell_start[first], cell_start[end]):
@@ -563,7 +563,7 @@ def make_passes(features: Features, cache=True):
             den = 0.0
             den_t = 0.0
             ci = cell[i]
-            for row in range(-1, 2):
+            for row in range(-REACH, REACH + 1):
                 for seg in range(N_SEGMENTS):
                     first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
                     for j in range(cell_start[first], cell_start[end]):

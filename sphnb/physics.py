@@ -17,8 +17,15 @@ jit = nb.njit(inline="always", cache=True, error_model="numpy")
 
 @jit
 def tait_pressure(rho, rho0, b, gamma):
-    """Tait: p = B((rho/rho0)^gamma - 1), B = rho0 c0^2 / gamma."""
-    return b * ((rho / rho0) ** gamma - 1.0)
+    """Tait: p = B((rho/rho0)^gamma - 1), B = rho0 c0^2 / gamma.
+
+    gamma = 7 (water, the default) takes four multiplications instead of a pow
+    call, which made the equation-of-state pass several times slower."""
+    x = rho / rho0
+    if gamma == 7.0:
+        x2 = x * x
+        return b * (x2 * x2 * x2 * x - 1.0)
+    return b * (x ** gamma - 1.0)
 
 
 @jit
@@ -29,8 +36,11 @@ def tait_density(p, rho0, b, gamma):
 
 @jit
 def tait_sound_speed(rho, rho0, c0, gamma):
-    """c = c0 (rho/rho0)^((gamma - 1)/2)."""
-    return c0 * (rho / rho0) ** (0.5 * (gamma - 1.0))
+    """c = c0 (rho/rho0)^((gamma - 1)/2); a cube for gamma = 7."""
+    x = rho / rho0
+    if gamma == 7.0:
+        return c0 * x * x * x
+    return c0 * x ** (0.5 * (gamma - 1.0))
 
 
 @jit

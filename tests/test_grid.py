@@ -2,7 +2,7 @@
 import numpy as np
 from hypothesis import given, settings, strategies as st
 
-from sphnb.grid import brute_force_pairs, grid_pairs, make_grid_spec
+from sphnb.grid import REACH, brute_force_pairs, grid_pairs, make_grid_spec
 
 
 @settings(max_examples=40, deadline=None)
@@ -22,7 +22,7 @@ def test_grid_pairs_match_brute_force(n, radius, seed, clustered):
     else:
         x = rng.uniform(lower, upper, (n, 2))
     spec = make_grid_spec(lower, upper, radius)
-    assert min(spec.cell) >= radius
+    assert REACH * min(spec.cell) >= radius
     assert grid_pairs(x, spec, radius) == brute_force_pairs(x, radius)
 
 
