@@ -1,7 +1,9 @@
-"""Throughput of the splash case: particle-steps per second, time per phase, compile times, memory.
+"""Throughput: particle-steps per second, time per phase, compile times, memory.
 
     python benchmarks/throughput.py                      # configs/splash.toml, 1 and 2 threads
     python benchmarks/throughput.py --case configs/splash_square.toml --steps 500
+    python benchmarks/throughput.py --suite              # three cases x three resolutions,
+                                                         # cost exponent, features on and off
 
 Prints a Markdown table and writes JSON (default benchmarks/results/throughput.json).
 Timings are medians of repeated calls on a state advanced past the start-up, so
@@ -70,7 +72,7 @@ def phase_times(sim, repeat):
     }
     if sim.features.wall == 1:
         out["dummy wall pressure"] = median_ms(
-            lambda: passes.dummy_wall_state(s.x, s.rho, w["p"], s.kind, w["cell"], w["cell_start"], sim.prm), repeat)
+            lambda: passes.dummy_wall_state(s.x, s.rho, w["p"], w["c"], s.kind, w["cell"], w["cell_start"], sim.prm), repeat)
     out["fused pair loop (continuity, momentum, ST, XSPH)"] = median_ms(lambda: passes.fluid_rates(*args), repeat)
     if sim.features.shepard:
         shep = median_ms(lambda: passes.shepard_density(s.x, s.rho, s.m, s.kind, w["cell"], w["cell_start"],
@@ -90,53 +92,167 @@ def neighbour_stats(sim):
     return float(np.mean(counts))
 
 
-def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
-    ap.add_argument("--steps", type=int, default=300, help="steps timed per thread count")
-    ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
-    ap.add_argument("--threads", default="1,2")
-    ap.add_argument("--repeat", type=int, default=30)
-    ap.add_argument("--no-compile", action="store_true", help="skip the cold/cached start-up measurement")
-    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/throughput.json"))
-    a = ap.parse_args()
-
-    case = load_case(a.case)
-    result = {"case": a.case, "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
-              "numba": nb.__version__, "numpy": np.__version__, "threading_layer": None, "runs": []}
+def measure(case, threads_list, steps, warm, repeat, segments=1):
+    """Advance `case` to `warm` seconds, then time phases and `steps` whole steps per thread
+    count (the fastest of `segments` consecutive runs of `steps` steps)."""
+    result = {"runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         sim = Simulation.from_case(case, out_dir=Path(tmp) / "run")
         sim.initialise()
-        nb.set_num_threads(max(int(t) for t in a.threads.split(",")))
+        nb.set_num_threads(max(threads_list))
         t = time.perf_counter()
-        while sim.state.t < a.warm - 1e-12:  # reach the running splash (after impact)
-            status = sim.advance(a.warm, 100000)
+        while sim.state.t < warm - 1e-12:  # reach the running flow (for the splash: after impact)
+            status = sim.advance(warm, 100000)
             if status >= 10:
                 raise SystemExit(f"the warm-up run failed with status {status}")
-        warm_wall = time.perf_counter() - t
         result["threading_layer"] = nb.threading_layer()
         result["n_particles"] = sim.state.n
         result["n_fluid"] = int(np.count_nonzero(sim.state.kind == 0))
         result["neighbours_per_fluid_particle"] = neighbour_stats(sim)
-        result["warm_up"] = {"t": a.warm, "steps": sim.state.step, "wall_s": warm_wall}
-        for threads in [int(t) for t in a.threads.split(",")]:
+        result["warm_up"] = {"t": warm, "steps": sim.state.step, "wall_s": time.perf_counter() - t}
+        for threads in threads_list:
             nb.set_num_threads(threads)
-            phases = phase_times(sim, a.repeat)
-            t = time.perf_counter()
-            step0 = sim.state.step
-            sim.advance(1e9, a.steps)
-            wall = time.perf_counter() - t
-            steps = sim.state.step - step0
-            per_step = 1e3 * wall / steps
+            phases = phase_times(sim, repeat)
+            walls = []
+            for _ in range(segments):  # the least disturbed of a few segments: the machine is shared
+                t = time.perf_counter()
+                step0 = sim.state.step
+                sim.advance(1e9, steps)
+                walls.append(time.perf_counter() - t)
+                n_steps = sim.state.step - step0
+            wall = min(walls)
+            per_step = 1e3 * wall / n_steps
             phases["integration, checks and the rest"] = max(per_step - sum(phases.values()), 0.0)
             result["runs"].append({
-                "threads": threads, "steps": steps, "ms_per_step": per_step,
-                "particle_steps_per_s": sim.state.n * steps / wall, "phases_ms": phases,
+                "threads": threads, "steps": n_steps, "ms_per_step": per_step,
+                "particle_steps_per_s": sim.state.n * n_steps / wall,
+                "ns_per_particle_step": 1e9 * wall / (n_steps * sim.state.n),
+                "ns_per_fluid_particle_step": 1e9 * wall / (n_steps * result["n_fluid"]), "phases_ms": phases,
             })
         state_bytes = sum(v.nbytes for v in sim.state.checkpoint_arrays().values()) + \
             sum(v.nbytes for v in sim.state.work.values())
         result["memory"] = {"state_and_buffers_bytes_per_particle": state_bytes / sim.state.n,
                             "peak_rss_mib": resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024}
+    return result
+
+
+# (label, case file, overrides, warm-up time): three resolutions of each case
+SUITE = [
+    *[(f"splash dx={s:g}", "configs/splash.toml", [f"lattice.spacing={s}", "smoothing.ratio=1.84"], 0.45)
+      for s in (0.04, 0.028, 0.02)],
+    *[(f"splash_square dx={s:g}", "configs/splash_square.toml", [f"lattice.spacing={s}"], 0.45)
+      for s in (0.04, 0.028, 0.02)],
+    *[(f"dam_break dx={s:g}", "configs/dam_break.toml", [f"lattice.spacing={s}"], 0.1)
+      for s in (0.02, 0.014, 0.01)],
+]
+# the splash with terms switched off: none of them is compiled in (sphnb.passes)
+FEATURES = [
+    ("all terms (AV, surface tension, XSPH)", []),
+    ("no surface tension", ["physics.surface_tension=0"]),
+    ("no surface tension, no XSPH", ["physics.surface_tension=0", "physics.xsph=0"]),
+    ("no surface tension, no XSPH, no AV", ["physics.surface_tension=0", "physics.xsph=0", "physics.alpha=0"]),
+]
+
+
+def feature_comparison(threads, repeat, rounds=3):
+    """Fused-pass time of the splash with terms switched off, timed in interleaved rounds
+    (the best call of each variant over all rounds), so a slow spell of the machine
+    does not land on one variant only."""
+    sims = []
+    tmp = tempfile.TemporaryDirectory()
+    nb.set_num_threads(threads)
+    for label, overrides in FEATURES:
+        sim = Simulation.from_case(load_case(ROOT / "configs/splash.toml", overrides=overrides),
+                                   out_dir=Path(tmp.name) / str(len(sims)))
+        sim.initialise()
+        sim.advance(0.45, 100000)
+        sims.append((label, sim))
+    best = {label: np.inf for label, _ in sims}
+    for _ in range(rounds):
+        for label, sim in sims:
+            s, w = sim.state, sim.state.work
+            args = (s.x, s.v, s.rho, w["p"], w["c"], s.m, s.kind, w["cell"], w["cell_start"], sim.prm, s.acc,
+                    s.drho, s.xsph, w["nbr"])
+            best[label] = min(best[label], median_ms(lambda: sim.integrator.passes.fluid_rates(*args), repeat))
+    tmp.cleanup()
+    return [{"label": label, "threads": threads, "pair_loop_ms": best[label]} for label, _ in sims]
+
+
+def cost_exponent(rows):
+    """Slope of log(ms per step) against log(particles)."""
+    n = np.log([r["n_particles"] for r in rows])
+    t = np.log([r["ms_per_step"] for r in rows])
+    return float(np.polyfit(n, t, 1)[0])
+
+
+def run_suite(a):
+    threads = [int(t) for t in a.threads.split(",")]
+    out = {"cpus": os.cpu_count(), "numba": nb.__version__, "rows": [], "features": [], "exponents": {}}
+    for label, path, overrides, warm in SUITE:
+        r = measure(load_case(ROOT / path, overrides=overrides), threads, a.steps, warm, a.repeat, segments=3)
+        for run in r["runs"]:
+            out["rows"].append({"label": label, "family": label.split()[0], "threads": run["threads"],
+                                "n_particles": r["n_particles"], "ms_per_step": run["ms_per_step"],
+                                "particle_steps_per_s": run["particle_steps_per_s"],
+                                "n_fluid": r["n_fluid"], "ns_per_particle_step": run["ns_per_particle_step"],
+                                "ns_per_fluid_particle_step": run["ns_per_fluid_particle_step"],
+                                "pair_loop_ms": run["phases_ms"]["fused pair loop (continuity, momentum, ST, XSPH)"],
+                                "bytes_per_particle": r["memory"]["state_and_buffers_bytes_per_particle"]})
+        print(f"  measured {label}", file=sys.stderr)
+    out["features"] = feature_comparison(max(threads), a.repeat)
+    fams = sorted({r["family"] for r in out["rows"]}, key=[r["family"] for r in out["rows"]].index)
+    for fam in fams:
+        for th in threads:
+            rows = [r for r in out["rows"] if r["family"] == fam and r["threads"] == th]
+            ns = [r["ns_per_fluid_particle_step"] for r in rows]
+            out["exponents"][f"{fam}, {th} thread(s)"] = {
+                "exponent": cost_exponent(rows), "cost_spread": max(ns) / min(ns) - 1.0}
+
+    print(f"{out['cpus']} CPUs, numba {out['numba']}, {a.steps} steps timed per entry after the warm-up")
+    print()
+    print("| case | particles (fluid) | threads | ms per step | pair loop (ms) | M particle-steps/s |"
+          " ns per fluid particle-step | bytes per particle |")
+    print("|---|---|---|---|---|---|---|---|")
+    for r in out["rows"]:
+        print(f"| {r['label']} | {r['n_particles']} ({r['n_fluid']}) | {r['threads']} | {r['ms_per_step']:.3f} |"
+              f" {r['pair_loop_ms']:.3f} | {r['particle_steps_per_s'] / 1e6:.2f} |"
+              f" {r['ns_per_fluid_particle_step']:.0f} | {r['bytes_per_particle']:.0f} |")
+    print()
+    print("| case, threads | cost exponent (ms/step ~ N^k) | spread of cost per fluid particle-step |")
+    print("|---|---|---|")
+    for k, v in out["exponents"].items():
+        print(f"| {k} | {v['exponent']:.3f} | {100 * v['cost_spread']:.0f} % |")
+    print()
+    base = out["features"][0]
+    print(f"| splash (dx = 0.02), {base['threads']} threads | fused pair loop (ms) | vs all terms |")
+    print("|---|---|---|")
+    for f in out["features"]:
+        print(f"| {f['label']} | {f['pair_loop_ms']:.3f} | {f['pair_loop_ms'] / base['pair_loop_ms']:.2f} |")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps(out, indent=2))
+    print(f"JSON: {a.json}")
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
+    ap.add_argument("--suite", action="store_true", help="the case x resolution suite and the feature comparison")
+    ap.add_argument("--steps", type=int, default=300, help="steps timed per thread count")
+    ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
+    ap.add_argument("--threads", default="1,2")
+    ap.add_argument("--repeat", type=int, default=30)
+    ap.add_argument("--no-compile", action="store_true", help="skip the cold/cached start-up measurement")
+    ap.add_argument("--json", default=None, help="default benchmarks/results/throughput.json (suite.json with --suite)")
+    a = ap.parse_args()
+    if a.json is None:
+        a.json = str(ROOT / "benchmarks/results" / ("suite.json" if a.suite else "throughput.json"))
+    if a.suite:
+        return run_suite(a)
+
+    case = load_case(a.case)
+    result = {"case": a.case, "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
+              "numba": nb.__version__, "numpy": np.__version__}
+    result.update(measure(case, [int(t) for t in a.threads.split(",")], a.steps, a.warm, a.repeat))
     if not a.no_compile:
         with tempfile.TemporaryDirectory() as cache:
             result["startup_cold_s"] = startup_seconds(a.case, cache)

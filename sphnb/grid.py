@@ -116,23 +116,32 @@ def counting_sort(cell_of, n_cells, cell_start, order, cell_sorted):
 
 
 @nb.njit(parallel=True, cache=True)
-def gather_rows(a, order, tmp):
-    """a <- a[order] for a 2-D array, through the buffer tmp."""
+def gather_particles(order, x, vh, acc, rhoh, drho, m, kind, pid, wide, tmp_kind, tmp_pid):
+    """Reorder every per-particle array of the time loop by `order` in two parallel
+    loops (gather into the (N, 3 dim + 3) buffer `wide` and the integer buffers, then
+    copy back). One loop per array cost two thread wake-ups each, 16 per step."""
+    d = x.shape[1]
     for k in nb.prange(order.shape[0]):
-        for d in range(a.shape[1]):
-            tmp[k, d] = a[order[k], d]
+        o = order[k]
+        for a in range(d):
+            wide[k, a] = x[o, a]
+            wide[k, d + a] = vh[o, a]
+            wide[k, 2 * d + a] = acc[o, a]
+        wide[k, 3 * d] = rhoh[o]
+        wide[k, 3 * d + 1] = drho[o]
+        wide[k, 3 * d + 2] = m[o]
+        tmp_kind[k] = kind[o]
+        tmp_pid[k] = pid[o]
     for k in nb.prange(order.shape[0]):
-        for d in range(a.shape[1]):
-            a[k, d] = tmp[k, d]
-
-
-@nb.njit(parallel=True, cache=True)
-def gather(a, order, tmp):
-    """a <- a[order] for a 1-D array, through the buffer tmp (same dtype)."""
-    for k in nb.prange(order.shape[0]):
-        tmp[k] = a[order[k]]
-    for k in nb.prange(order.shape[0]):
-        a[k] = tmp[k]
+        for a in range(d):
+            x[k, a] = wide[k, a]
+            vh[k, a] = wide[k, d + a]
+            acc[k, a] = wide[k, 2 * d + a]
+        rhoh[k] = wide[k, 3 * d]
+        drho[k] = wide[k, 3 * d + 1]
+        m[k] = wide[k, 3 * d + 2]
+        kind[k] = tmp_kind[k]
+        pid[k] = tmp_pid[k]
 
 
 @nb.njit(inline="always", cache=True)

@@ -17,7 +17,7 @@ first failed health check, and reports which.
 import numba as nb
 import numpy as np
 
-from .grid import assign_cells, counting_sort, gather, gather_rows
+from .grid import assign_cells, counting_sort, gather_particles
 from .passes import P_C0, P_GAMMA, P_H, P_LX, P_LY, P_RHO0, disk_cached
 
 # status codes returned by `advance`
@@ -44,7 +44,6 @@ def make_integrator(passes):
     """Compile `evaluate` and `advance` around one set of physics passes."""
     equation_of_state = passes.equation_of_state
     dummy_wall_state = passes.dummy_wall_state
-    wall_sound_speed = passes.wall_sound_speed
     fluid_rates = passes.fluid_rates
     shepard_density = passes.shepard_density
     colour_gradient = passes.colour_gradient
@@ -64,14 +63,7 @@ def make_integrator(passes):
         bad = counting_sort(work_cell_of, n_cells, cell_start, order, cell)
         if bad >= 0:
             return bad
-        gather_rows(x, order, tmp2)
-        gather_rows(vh, order, tmp2)
-        gather_rows(acc, order, tmp2)
-        gather(rhoh, order, tmp1)
-        gather(drho, order, tmp1)
-        gather(m, order, tmp1)
-        gather(kind, order, tmp_kind)
-        gather(pid, order, tmp_pid)
+        gather_particles(order, x, vh, acc, rhoh, drho, m, kind, pid, tmp2, tmp_kind, tmp_pid)
         return -1
 
     @nb.njit(cache=True)
@@ -81,8 +73,7 @@ def make_integrator(passes):
         buffer, touched only with the CSF model."""
         equation_of_state(rho, kind, prm, p, c)
         if WALL == 1:
-            dummy_wall_state(x, rho, p, kind, cell, cell_start, prm)
-            wall_sound_speed(rho, kind, prm, c)
+            dummy_wall_state(x, rho, p, c, kind, cell, cell_start, prm)
         if CSF:
             colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour)
         fluid_rates(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr)

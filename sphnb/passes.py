@@ -190,12 +190,12 @@ def make_passes(features: Features, cache=True):
                 c[i] = tait_sound_speed(rho[i], rho0, c0, gamma)
 
     @jit_par
-    def dummy_wall_state(x, rho, p, kind, cell, cell_start, prm):
+    def dummy_wall_state(x, rho, p, c, kind, cell, cell_start, prm):
         """Wall pressure extrapolated from the fluid (Adami, Hu & Adams 2012):
 
         p_w = (sum_f p_f W_wf + g . sum_f rho_f (x_w - x_f) W_wf) / sum_f W_wf
-        and the wall density from the inverse Tait equation. A wall particle
-        with no fluid in reach keeps p = 0, rho = rho0.
+        and the wall density from the inverse Tait equation, its sound speed from
+        that density. A wall particle with no fluid in reach gets p = 0, rho = rho0.
         """
         h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
         gx, gy = prm[P_GX], prm[P_GY]
@@ -237,12 +237,7 @@ def make_passes(features: Features, cache=True):
                 pw = 0.0
             p[i] = pw
             rho[i] = tait_density(pw - prm[P_PB], rho0, b, gamma)
-
-    @jit_par
-    def wall_sound_speed(rho, kind, prm, c):
-        for i in nb.prange(rho.shape[0]):
-            if kind[i] == 1:
-                c[i] = tait_sound_speed(rho[i], prm[P_RHO0], prm[P_C0], prm[P_GAMMA])
+            c[i] = tait_sound_speed(rho[i], rho0, prm[P_C0], gamma)
 
     jit_inline = nb.njit(inline="always", cache=cache, fastmath=FASTMATH, error_model="numpy")
 
@@ -600,7 +595,7 @@ def make_passes(features: Features, cache=True):
     ns = Passes()
     ns.features = features
     for name, fn in [("equation_of_state", equation_of_state), ("dummy_wall_state", dummy_wall_state),
-                     ("wall_sound_speed", wall_sound_speed), ("fluid_rates", fluid_rates),
+                     ("fluid_rates", fluid_rates),
                      ("shepard_density", shepard_density), ("pair_sums", pair_sums),
                      ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk),
                      ("shifting_velocity", shifting_velocity),

@@ -69,7 +69,7 @@ class State:
             cell=np.zeros(n, np.int64),
             order=np.zeros(n, np.int64),
             cell_start=np.zeros(n_cells + 1, np.int64),
-            tmp2=np.zeros((n, dim)),
+            tmp2=np.zeros((n, 3 * dim + 3)),  # the reorder's gather buffer (grid.gather_particles)
             tmp1=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
