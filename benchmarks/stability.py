@@ -1,6 +1,8 @@
-"""Numerical stress tests: the stable range of the acoustic CFL number, per scheme and case.
+"""Numerical stress tests: the stable CFL range, long runs and hard impacts.
 
     python benchmarks/stability.py cfl [--cfl 0.3,0.4,...] [--schemes ...]
+    python benchmarks/stability.py long        # hydrostatic tank 20 s, splash 10 s
+    python benchmarks/stability.py impacts     # fast droplets, strong cohesion, high Mach, disorder
 
 For every scheme and CFL number the validation driver (sphnb.validation) runs the
 dam break at a/dx = 20 (to T = 3) and the coarse splash (dx = 0.04 m, to 0.6 s).
@@ -15,6 +17,7 @@ import json
 import math
 import sys
 import tempfile
+import time
 from pathlib import Path
 
 import numpy as np
@@ -82,13 +85,135 @@ def cfl_sweep(cfls, schemes, out):
     return rows
 
 
+def run_case(config, overrides, out):
+    """Run a case through the solver; returns (status line, case, run path)."""
+    from sphnb.solver import Simulation, SimulationError
+
+    case = load_case(ROOT / "configs" / config, overrides=overrides)
+    sim = Simulation.from_case(case, out_dir=out)
+    t0 = time.perf_counter()
+    try:
+        sim.run(overwrite=True)
+        status = "ok"
+    except SimulationError as err:
+        status = f"stopped: {err}"
+    return status, case, sim.run_path, time.perf_counter() - t0, sim.state.step
+
+
+def long_runs(out):
+    rows = []
+    specs = [
+        ("hydrostatic tank, dx = 0.02 m, 20 s", "validation/hydrostatic.toml",
+         ["lattice.spacing=0.02", "time.end=20", "output.interval=0.5"], 1.0),
+        ("splash, dx = 0.04 m, 10 s", "splash.toml",
+         ["lattice.spacing=0.04", "smoothing.ratio=1.84", "time.end=10", "output.times=[]", "output.interval=0.25"],
+         1.0 + math.pi * 0.16 ** 2 / 2.0),
+    ]
+    for label, config, overrides, level in specs:
+        status, case, path, wall, steps = run_case(config, overrides, out / label.split(",")[0].replace(" ", "_"))
+        h = health_over_frames(path, case, level)
+        rows.append({"run": label, "status": status, "wall_s": wall, "steps": steps, **h})
+        print(f"{label}: {status.split(':')[0]}, {wall:.0f} s wall; " +
+              ", ".join(f"{k} {v:.4g}" for k, v in h.items() if isinstance(v, float)), flush=True)
+    return rows
+
+
+def health_over_frames(path, case, level=None):
+    """Finite frames, clumping (minimum pair distance / nearest spacing), fluid particles
+    outside the tank, fluid area drift, and the free-surface level against `level`
+    (the median height of the topmost particle in each 2h-wide column, final frame) and
+    the highest particle above that level (a particle creeping up a wall shows there)."""
+    dx = case.nearest_spacing
+    area0, worst_area, min_gap, outside, finite = None, 0.0, math.inf, 0, True
+    last = None
+    for t, f in frames(path):
+        fl = f["kind"] == 0
+        x, rho, m = f["x"][fl], f["rho"][fl], f["m"][fl]
+        finite &= bool(np.all(np.isfinite(x)) and np.all(np.isfinite(rho)) and np.all(np.isfinite(f["v"][fl])))
+        area = float(np.sum(m / rho))
+        area0 = area if area0 is None else area0
+        worst_area = max(worst_area, abs(area / area0 - 1.0))
+        outside = max(outside, int(np.sum((x[:, 0] < 0) | (x[:, 0] > case.tank.width) | (x[:, 1] < 0))))
+        min_gap = min(min_gap, nearest_gap(x) / dx)
+        last = (t, x, f["v"][fl])
+    out = {"frames_finite": finite, "area_drift_max": worst_area, "min_gap_over_dx": min_gap,
+           "max_particles_outside": outside, "t_last": last[0],
+           "kinetic_per_mass_last": float(0.5 * np.mean(np.sum(last[2] ** 2, 1)))}
+    if level is not None:
+        x = last[1]
+        width = 2 * case.h
+        cols = np.floor(x[:, 0] / width).astype(int)
+        tops = [x[cols == c, 1].max() for c in np.unique(cols)]
+        out["surface_level_error"] = float(np.median(tops) + 0.5 * dx - level)
+        out["highest_above_level"] = float(x[:, 1].max() - level)
+    return out
+
+
+def nearest_gap(x):
+    """Smallest distance between two particles (a sort-and-sweep over x)."""
+    order = np.argsort(x[:, 0])
+    xs = x[order]
+    best = math.inf
+    for k in range(1, 12):  # compare each particle with the next few in x
+        d = np.hypot(*(xs[k:] - xs[:-k]).T)
+        best = min(best, float(d.min()))
+    return best
+
+
+IMPACTS = [
+    ("baseline (the paper's case at dx = 0.04 m)", []),
+    ("droplet at 5 m/s", ["droplet.0.velocity=[0.0, -5.0]"]),
+    ("droplet at 10 m/s", ["droplet.0.velocity=[0.0, -10.0]"]),
+    ("droplet at 20 m/s", ["droplet.0.velocity=[0.0, -20.0]"]),
+    ("surface tension x10", ["physics.surface_tension=0.728"]),
+    ("surface tension x100", ["physics.surface_tension=7.28"]),
+    ("c0 = 5 x impact speed (Mach 0.2)", ["physics.c0=18.3"]),
+    ("c0 = 3 x impact speed (Mach 0.33)", ["physics.c0=11.0"]),
+    ("lattice perturbed by 0.2 dx", ["lattice.perturbation=0.2"]),
+    ("lattice perturbed by 0.4 dx", ["lattice.perturbation=0.4"]),
+]
+
+
+def impacts(out):
+    rows = []
+    base = ["lattice.spacing=0.04", "smoothing.ratio=1.84", "time.end=1.0", "output.times=[]", "output.interval=0.05"]
+    for label, overrides in IMPACTS:
+        status, case, path, wall, steps = run_case("splash.toml", base + overrides, out / label.replace(" ", "_"))
+        h = health_over_frames(path, case)
+        rows.append({"run": label, "status": status, "wall_s": wall, "steps": steps, **h})
+        print(f"{label}: {status[:160]}; {wall:.1f} s wall, {steps} steps; " +
+              ", ".join(f"{k} {v:.4g}" for k, v in h.items() if isinstance(v, (float, int))), flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["cfl"])
+    ap.add_argument("what", choices=["cfl", "long", "impacts"])
     ap.add_argument("--cfl", default="0.3,0.4,0.5,0.6,0.8,1.0")
     ap.add_argument("--schemes", default=",".join(SCHEMES))
-    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/stability_cfl.json"))
+    ap.add_argument("--json", default=None, help="default benchmarks/results/stability_<what>.json")
     a = ap.parse_args()
+    a.json = a.json or str(ROOT / f"benchmarks/results/stability_{a.what}.json")
+    if a.what in ("long", "impacts"):
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = (long_runs if a.what == "long" else impacts)(Path(tmp))
+        print()
+        keys = ["status", "wall_s", "area_drift_max", "min_gap_over_dx", "max_particles_outside", "frames_finite"]
+        if a.what == "long":
+            keys[2:2] = ["surface_level_error", "highest_above_level"]
+        print("| run | " + " | ".join(keys) + " |")
+        print("|---|" + "---|" * len(keys))
+        for r in rows:
+            cells = []
+            for k in keys:
+                v = r.get(k)
+                cells.append(v.split(" (")[0][:140] if isinstance(v, str) else f"{v:.3g}" if isinstance(v, float)
+                             else str(v))
+            print(f"| {r['run']} | " + " | ".join(cells) + " |")
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
+        print(f"JSON: {a.json}")
+        return
     cfls = [float(c) for c in a.cfl.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
         rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp))

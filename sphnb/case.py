@@ -58,7 +58,7 @@ SURFACE_TENSION_MODELS = ("pairwise", "csf")
 LATTICE_KINDS = ("staggered", "square")
 SCHEMES = ("riemann-limited", "riemann", "classic")
 SURFACE_TENSION_CALIBRATIONS = ("lattice", "mean-field")
-OUTPUT_FIELDS = ("x", "v", "rho", "p", "m", "kind", "id")
+OUTPUT_FIELDS = ("x", "v", "rho", "p", "m", "kind", "id", "surface")
 ALWAYS_WRITTEN_FIELDS = ("x", "id")
 
 SMOOTHING_RATIO_MIN = 0.8
@@ -72,10 +72,12 @@ FULL_WIDTH_TOLERANCE = 1e-9
 SCHEMA: dict[str, tuple[str, ...]] = {
     "case": ("name", "dimension", "description"),
     "tank": ("width", "height", "wall", "layers", "repulsive_spacing", "repulsive_strength", "periodic"),
-    "lattice": ("kind", "spacing"),
+    "lattice": ("kind", "spacing", "perturbation", "seed"),
     "smoothing": ("h", "ratio"),
     "fluid": ("lower", "upper", "velocity", "hydrostatic", "velocity_field", "amplitude", "velocity_gradient"),
     "droplet": ("centre", "radius", "velocity", "velocity_gradient"),
+    "probe": ("name", "point"),
+    "gauge": ("name", "x"),
     "physics": (
         "rho0", "gamma", "c0", "background_pressure", "shifting", "gravity", "scheme", "alpha", "beta",
         "viscosity", "xsph", "shepard_interval", "surface_tension", "surface_tension_model", "surface_tension_range",
@@ -88,7 +90,7 @@ SCHEMA: dict[str, tuple[str, ...]] = {
     ),
 }
 #: Sections written as arrays of tables (``[[fluid]]``).
-ARRAY_SECTIONS = frozenset({"fluid", "droplet"})
+ARRAY_SECTIONS = frozenset({"fluid", "droplet", "probe", "gauge"})
 #: Keys of which at most one may be given; an override of one drops the other.
 _EXCLUSIVE_KEYS = {("smoothing", "h"): "ratio", ("smoothing", "ratio"): "h"}
 
@@ -329,6 +331,11 @@ class Lattice:
 
     kind: str
     spacing: float
+    #: random displacement of every fluid particle, uniform in +-perturbation x nearest
+    #: spacing on each axis (a stress test of a disordered start); 0 is a perfect lattice
+    perturbation: float = 0.0
+    #: seed of that displacement, so a perturbed run is reproducible
+    seed: int = 0
 
     @property
     def nearest_spacing(self) -> float:
@@ -365,6 +372,22 @@ class Droplet:
     velocity: tuple[float, float]
     #: v = velocity + velocity_gradient (x - centre); [[A, 0], [0, -A]] starts a mode-2 oscillation
     velocity_gradient: tuple = ((0.0, 0.0), (0.0, 0.0))
+
+
+@dataclass(frozen=True)
+class Probe:
+    """A point where pressure and velocity are sampled at every frame (Shepard-corrected)."""
+
+    name: str
+    point: tuple[float, float]
+
+
+@dataclass(frozen=True)
+class Gauge:
+    """A vertical line x = const where the free-surface height is measured at every frame."""
+
+    name: str
+    x: float
 
 
 @dataclass(frozen=True)
@@ -439,6 +462,8 @@ class Case:
     physics: Physics
     time: Time
     output: Output
+    probes: tuple[Probe, ...] = ()
+    gauges: tuple[Gauge, ...] = ()
     source: str = field(default="<case>", compare=False)
 
     @property
@@ -472,6 +497,8 @@ class Case:
             "smoothing": {"h": self.h},
             "fluid": [_plain_fields(block) for block in self.fluids],
             "droplet": [_plain_fields(drop) for drop in self.droplets],
+            "probe": [_plain_fields(p) for p in self.probes],
+            "gauge": [_plain_fields(g) for g in self.gauges],
             "physics": physics,
             "time": _plain_fields(self.time),
             "output": _plain_fields(self.output),
@@ -727,6 +754,12 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
     physics = _read_physics(physics_table)
     time = _read_time(_section(doc, source, "time"))
     output = _read_output(_section(doc, source, "output"), name, time)
+    probes = tuple(_read_probe(t, tank) for t in _array_section(doc, source, "probe"))
+    gauges = tuple(_read_gauge(t, tank) for t in _array_section(doc, source, "gauge"))
+    names = [p.name for p in probes] + [g.name for g in gauges]
+    for i, n in enumerate(names):
+        if n in names[:i]:
+            _fail(source, f"probe/gauge name {n!r} is used twice: names must be unique")
 
     _check_geometry(source, tank, lattice, h, fluids, droplets)
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
@@ -762,6 +795,8 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
         physics=physics,
         time=time,
         output=output,
+        probes=probes,
+        gauges=gauges,
         source=source,
     )
 
@@ -782,6 +817,8 @@ def _read_lattice(t: _Table) -> Lattice:
     return Lattice(
         kind=t.choice("kind", "staggered", LATTICE_KINDS),
         spacing=t.number("spacing", lo=0, lo_open=True),
+        perturbation=t.number("perturbation", 0.0, lo=0, hi=0.5),
+        seed=t.integer("seed", 0, lo=0),
     )
 
 
@@ -833,6 +870,30 @@ def _read_droplet(t: _Table) -> Droplet:
         velocity=t.vector("velocity", (0.0, 0.0)),
         velocity_gradient=t.matrix("velocity_gradient", ((0.0, 0.0), (0.0, 0.0))),
     )
+
+
+def _probe_name(t: _Table) -> str:
+    name = t.string("name")
+    if not _BARE_KEY.fullmatch(name):
+        t.fail(f"{t.key('name')} = {name!r} is not valid: use only letters, digits, '_' and '-'")
+    return name
+
+
+def _read_probe(t: _Table, tank: Tank) -> Probe:
+    name = _probe_name(t)
+    point = t.vector("point")
+    if not (0.0 <= point[0] <= tank.width and 0.0 <= point[1] <= 2.0 * tank.height):
+        t.fail(f"{t.key('point')} = {list(point)} lies outside the tank (0 to {tank.width:g} m across, "
+               f"0 to {2 * tank.height:g} m up)")
+    return Probe(name=name, point=point)
+
+
+def _read_gauge(t: _Table, tank: Tank) -> Gauge:
+    name = _probe_name(t)
+    x = t.number("x")
+    if not 0.0 <= x <= tank.width:
+        t.fail(f"{t.key('x')} = {x!r} lies outside the tank (0 to {tank.width:g} m)")
+    return Gauge(name=name, x=x)
 
 
 def _read_physics(t: _Table) -> Physics:

@@ -1,4 +1,4 @@
-"""Command-line interface: `sphnb run | resume | check | info`.
+"""Command-line interface: `sphnb run | resume | check | info | validate | render | movie | plot | export`.
 
 Every expected failure ends with one line on stderr and a non-zero status:
 2 for bad input (case file, checkpoint, output directory), 3 for a run that
@@ -87,6 +87,9 @@ def _execute(sim, end_time, quiet, overwrite=False):
     except SimulationError as err:
         display.finish()
         _fail(str(err), EXIT_UNSTABLE)
+    except OSError as err:  # an unwritable directory, a full disk, ...
+        display.finish()
+        _fail(_os_error_text(err, sim.out_dir), EXIT_BAD_INPUT)
     except KeyboardInterrupt as err:
         display.finish()
         what = str(err) or "SIGINT"
@@ -97,6 +100,14 @@ def _execute(sim, end_time, quiet, overwrite=False):
         click.echo(f"finished t = {result.t:g} s in {result.step} steps, {result.wall_s:.1f} s wall "
                    f"({result.steps_per_s:.0f} steps/s); frames: {sim.run_path}; "
                    f"ParaView: {sim.run_path.with_suffix('.xdmf')}; checkpoint: {sim.checkpoint_path}")
+
+
+def _os_error_text(err, where):
+    """One line for a file-system failure: the path, the reason and what survived."""
+    path = err.filename or where
+    reason = err.strerror or str(err)
+    return (f"{path}: {reason}; the frames and checkpoint written before this are intact "
+            "(an interrupted write is rolled back)")
 
 
 def _load(case_path, overrides):
@@ -263,6 +274,96 @@ def validate(cases, out, quick, threads):
         _fail(f"unknown validation case {unknown[0]!r}: choose from {', '.join(CASES)}", EXIT_BAD_INPUT)
     records, orders = run_validation(names, out, level="quick" if quick else "full", log=click.echo)
     click.echo(f"wrote {Path(out) / 'validation.md'}, {Path(out) / 'validation.json'} and one PNG per case")
+
+
+def _pictures(action):
+    """Run a picture command, mapping a bad or missing run file to one line."""
+    from .case import CaseError
+    from .output import OutputError
+
+    try:
+        return action()
+    except (OutputError, CaseError, ValueError) as err:
+        _fail(str(err), EXIT_BAD_INPUT)
+    except OSError as err:
+        _fail(_os_error_text(err, "output"), EXIT_BAD_INPUT)
+
+
+def _run_file(value):
+    path = Path(value)
+    if not path.is_file():
+        _fail(f"{path}: no such run file", EXIT_BAD_INPUT)
+    return path
+
+
+@main.command()
+@click.argument("run_file")
+@click.option("--times", help="Comma-separated times (s); the nearest frames are shown. Default: the case's "
+                              "output times (the paper's twelve for the splash), else up to 12 frames.")
+@click.option("--field", type=click.Choice(["speed", "p", "rho", "kind", "surface"]), default="speed",
+              show_default=True, help="Colour of the particles.")
+@click.option("--columns", type=click.IntRange(1, 12), default=3, show_default=True)
+@click.option("--dpi", type=click.IntRange(30, 600), default=150, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), help="PNG file (default: RUN_<field>.png).")
+def render(run_file, times, field, columns, dpi, out):
+    """A grid of frames of RUN_FILE, particles coloured by a field."""
+    from .plots import render as draw
+
+    path = _run_file(run_file)
+    try:
+        wanted = [float(t) for t in times.split(",")] if times else None
+    except ValueError:
+        _fail(f"--times {times!r}: give comma-separated numbers, e.g. --times 0.3,0.6,1.2", EXIT_BAD_INPUT)
+    t0 = time.perf_counter()
+    png = _pictures(lambda: draw(path, wanted, field, out, columns, dpi=dpi))
+    click.echo(f"wrote {png} ({time.perf_counter() - t0:.1f} s)")
+
+
+@main.command()
+@click.argument("run_file")
+@click.option("--field", type=click.Choice(["speed", "p", "rho", "surface"]), default="speed", show_default=True)
+@click.option("--fps", type=click.IntRange(1, 120), default=20, show_default=True)
+@click.option("--out", type=click.Path(dir_okay=False), help="run.gif (Pillow) or run.mp4 (needs ffmpeg).")
+@click.option("-q", "--quiet", is_flag=True, help="No progress display.")
+def movie(run_file, field, fps, out, quiet):
+    """An animation of every frame of RUN_FILE."""
+    from .plots import movie as animate
+
+    path = _run_file(run_file)
+
+    def progress(k, n):
+        if not quiet:
+            click.echo(f"\rframe {k}/{n}", nl=k == n, err=True)
+
+    t0 = time.perf_counter()
+    result = _pictures(lambda: animate(path, field, fps, out, progress))
+    click.echo(f"wrote {result} ({time.perf_counter() - t0:.1f} s)")
+
+
+@main.command()
+@click.argument("run_file")
+@click.option("--out", type=click.Path(dir_okay=False), help="PNG file (default: RUN_diagnostics.png).")
+def plot(run_file, out):
+    """Time series of RUN_FILE: energies, fluid area, density, time step, probes."""
+    from .plots import plot as draw
+
+    path = _run_file(run_file)
+    t0 = time.perf_counter()
+    png = _pictures(lambda: draw(path, out))
+    click.echo(f"wrote {png} ({time.perf_counter() - t0:.1f} s)")
+
+
+@main.command()
+@click.argument("run_file")
+@click.option("--probes", "probes_csv", type=click.Path(dir_okay=False), required=True,
+              help="CSV file for the probe and gauge values, one row per frame.")
+def export(run_file, probes_csv):
+    """Export the probe and gauge records of RUN_FILE."""
+    from .plots import export_probes
+
+    path = _run_file(run_file)
+    csv_path = _pictures(lambda: export_probes(path, probes_csv))
+    click.echo(f"wrote {csv_path}")
 
 
 if __name__ == "__main__":

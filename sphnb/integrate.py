@@ -25,7 +25,7 @@ REACHED_STOP, STEP_LIMIT = 0, 1
 FAIL_NAN, FAIL_DOMAIN, FAIL_DENSITY_LOW, FAIL_DENSITY_HIGH, FAIL_WALL, FAIL_DT = 10, 11, 12, 13, 14, 15
 FAILURES = {
     FAIL_NAN: "NaN or infinite value",
-    FAIL_DOMAIN: "particle left the domain",
+    FAIL_DOMAIN: "particle left the domain (over a side wall, or above twice the tank height)",
     FAIL_DENSITY_LOW: "density below the sane bound",
     FAIL_DENSITY_HIGH: "density above the sane bound",
     FAIL_WALL: "fluid particle passed through a wall",
@@ -34,8 +34,8 @@ FAILURES = {
 
 # indices into the integer/float control arrays
 (C_CFL, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_RHO_LOW, C_RHO_HIGH, C_WALL_X0, C_WALL_X1, C_WALL_Y0,
- C_OX, C_OY, C_UX, C_UY, C_INV_CX, C_INV_CY, C_NX, C_SHEPARD, C_CHECK_WALLS) = range(18)
-N_CONTROL = 18
+ C_OX, C_OY, C_UX, C_UY, C_INV_CX, C_INV_CY, C_NX, C_SHEPARD, C_CHECK_WALLS, C_WALL_Y1) = range(19)
+N_CONTROL = 19
 # indices of the report array
 R_T, R_STEP, R_BAD, R_DT, R_VALUE = range(5)
 
@@ -157,7 +157,9 @@ def make_integrator(passes):
                 report[R_VALUE] = rho[i]
                 return FAIL_DENSITY_HIGH
             if ctl[C_CHECK_WALLS] > 0.0:
-                if x[i, 0] < ctl[C_WALL_X0] or x[i, 0] > ctl[C_WALL_X1] or x[i, 1] < ctl[C_WALL_Y0]:
+                # the side walls end at the tank's top (C_WALL_Y1): above it a splash may pass
+                beside = x[i, 1] < ctl[C_WALL_Y1] and (x[i, 0] < ctl[C_WALL_X0] or x[i, 0] > ctl[C_WALL_X1])
+                if beside or x[i, 1] < ctl[C_WALL_Y0]:
                     report[R_BAD] = i
                     return FAIL_WALL
         return 0

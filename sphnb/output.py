@@ -51,9 +51,10 @@ FRAME_FIELDS = {
     "m": np.dtype(np.float64),
     "kind": np.dtype(np.int8),
     "id": np.dtype(np.int64),
+    "surface": np.dtype(np.int8),
 }
 _VECTOR_FIELDS = ("x", "v")
-_SCALAR_FIELDS = ("rho", "p", "m", "kind", "id")
+_SCALAR_FIELDS = ("rho", "p", "m", "kind", "id", "surface")
 _FRAME_RESERVED_ATTRS = ("t", "step")
 _RUN_RESERVED_ATTRS = ("format", "format_version", "case_toml")
 _CHECKPOINT_RESERVED_ATTRS = ("format", "format_version", "sha256")

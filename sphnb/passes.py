@@ -105,6 +105,8 @@ CSF_MIN_TANGENTIAL = 0.1
 # shifting: below this kernel sum C_i = sum_j V_j W_ij a particle is near a free surface,
 # and only the part of its shift along the surface is kept (Sun et al. 2017)
 SHIFT_SURFACE_C = 0.9
+# free-surface flag: div r below this marks a free-surface particle (2-D; position_divergence)
+FREE_SURFACE_DIV_R = 1.5
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
 
@@ -495,6 +497,37 @@ def make_passes(features: Features, cache=True):
             out[i] = num / den
 
     @jit_par
+    def position_divergence(x, rho, m, kind, cell, cell_start, prm, out):
+        """div r_i = -sum_j V_j x_ij . grad_i W_ij over fluid and dummy-wall j: about the
+        dimension (2) inside the fluid, smaller where the support is cut by a free
+        surface. A particle with div r below FREE_SURFACE_DIV_R is on the free surface
+        (Lee et al. 2008, J. Comput. Phys. 227; Marrone et al. 2010). 0 for non-fluid rows."""
+        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
+        nx = np.int64(prm[P_NX])
+        ny = np.int64(prm[P_NY])
+        lx, ly = prm[P_LX], prm[P_LY]
+        for ii in nb.prange(x.shape[0]):
+            i = np.int64(ii)
+            div = 0.0
+            if kind[i] == 0:
+                xi = x[i, 0]
+                yi = x[i, 1]
+                ci = cell[i]
+                for row in range(-REACH, REACH + 1):
+                    for seg in range(N_SEGMENTS):
+                        first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
+                        for j in range(cell_start[first], cell_start[end]):
+                            if kind[j] == 2:
+                                continue
+                            dx = minimum_image(xi - x[j, 0], lx, PX)
+                            dy = minimum_image(yi - x[j, 1], ly, PY)
+                            r2 = dx * dx + dy * dy
+                            if r2 >= s2 or r2 == 0.0:
+                                continue
+                            div -= m[j] / rho[j] * wendland_dw_over_r(np.sqrt(r2), h, a_d) * r2
+            out[i] = div
+
+    @jit_par
     def colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour):
         """CSF colour gradient g_i = sum_j V_j grad_i W_ij over fluid and dummy-wall
         neighbours (module docstring; Morris 2000, Adami, Hu & Adams 2010). Zero for
@@ -599,6 +632,7 @@ def make_passes(features: Features, cache=True):
                      ("shepard_density", shepard_density), ("pair_sums", pair_sums),
                      ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk),
                      ("shifting_velocity", shifting_velocity),
-                     ("colour_gradient", colour_gradient), ("csf_acceleration", csf_acceleration)]:
+                     ("colour_gradient", colour_gradient), ("position_divergence", position_divergence),
+                     ("csf_acceleration", csf_acceleration)]:
         setattr(ns, name, disk_cached(fn, f"passes.{name}:{tuple(features)}"))
     return ns

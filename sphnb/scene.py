@@ -218,6 +218,14 @@ def build_scene(case):
         vs.append(linear_velocity(drop.velocity, drop.velocity_gradient, drop.centre, p))
         rhos.append(np.full(len(p), ph.rho0))
     x = np.concatenate(xs)
+    if case.lattice.perturbation > 0.0:  # a disordered start (stress tests), reproducible by seed
+        rng = np.random.default_rng(case.lattice.seed)
+        x = x + rng.uniform(-1.0, 1.0, x.shape) * case.lattice.perturbation * case.nearest_spacing
+        for axis, length in enumerate((case.tank.width, case.tank.height)):
+            if case.tank.periodic[axis]:
+                x[:, axis] %= length
+            else:  # never through a wall
+                x[:, axis] = np.clip(x[:, axis], 1e-9 * length, (1.0 - 1e-9) * length)
     v = np.concatenate(vs)
     rho = np.concatenate(rhos)
     # each particle carries its lattice area at its initial density, so the
@@ -253,7 +261,9 @@ def build_scene(case):
     support = SUPPORT * h
     px, py = case.tank.periodic
     lower = (0.0 if px else -margin - support, 0.0 if py else -margin - support)
+    # the tank is open at the top: splashes may rise above it, up to twice its height,
+    # before a particle counts as lost (the run then stops with "left the domain")
     upper = (case.tank.width if px else case.tank.width + margin + support,
-             case.tank.height if py else case.tank.height + support)
+             case.tank.height if py else 2.0 * case.tank.height + support)
     grid = make_grid_spec(lower, upper, support, periodic=(px, py))
     return Scene(x, v, rho, m, kind, layers, dw, r0, strength, grid)

@@ -16,7 +16,7 @@ from . import __version__
 from .case import parse_case
 from .integrate import (
     C_CFL, C_CHECK_WALLS, C_DT_CONST, C_DT_FIXED, C_DT_MIN, C_INV_CX, C_INV_CY, C_NX, C_OX, C_OY, C_RHO_HIGH,
-    C_RHO_LOW, C_SHEPARD, C_UX, C_UY, C_WALL_X0, C_WALL_X1, C_WALL_Y0, FAILURES, FAIL_DENSITY_HIGH,
+    C_RHO_LOW, C_SHEPARD, C_UX, C_UY, C_WALL_X0, C_WALL_X1, C_WALL_Y0, C_WALL_Y1, FAILURES, FAIL_DENSITY_HIGH,
     FAIL_DENSITY_LOW, FAIL_DT, N_CONTROL, R_BAD, R_DT, R_STEP, R_T, R_VALUE, REACHED_STOP,
     make_integrator,
 )
@@ -26,15 +26,21 @@ from .passes import (
     DUMMY, NO_WALL, N_PARAMS, P_AD, P_ALPHA, P_B, P_BETA, P_C0, P_GAMMA, P_GX, P_GY, P_H, P_LJ_D, P_LJ_R0, P_MU,
     P_NX, P_NY, P_LX, P_LY, P_PB, P_RHO0, P_SHIFT, P_SHIFT_MAX, P_SIGMA, P_ST_R, P_ST_S, P_SUPPORT2, P_W0, P_W_DX,
     P_XSPH, REPULSIVE, SCHEMES,
-    SURFACE_TENSION_MODELS, Features, make_passes,
+    FREE_SURFACE_DIV_R, SURFACE_TENSION_MODELS, Features, make_passes,
 )
 from .physics import tait_elastic_energy, tait_pressure
+from .probes import frame_probe_values
 from .scene import KIND_NAMES, build_scene
 from .state import CHECKPOINT_ARRAYS, State
 from .surface import pair_stiffness_time_step, pair_strength
 
 # sane density bounds (ratio to rho0) watched every step
 RHO_LOW, RHO_HIGH = 0.7, 1.5
+# the run stops when its total energy rises above the start by this share of the start's
+# kinetic energy plus its potential energy above the lowest fluid particle: the solver
+# only dissipates, so a rise means an instability (benchmarks/stability.py: the
+# classic scheme at CFL 0.5 gained 9 % in the dam break and still looked healthy)
+ENERGY_GROWTH_LIMIT = 0.05
 CHECKPOINT_NAME = "checkpoint.h5"
 
 
@@ -213,6 +219,7 @@ class Simulation:
         ctl[C_WALL_X0] = -math.inf if px else 0.0  # no walls across a periodic axis
         ctl[C_WALL_X1] = math.inf if px else case.tank.width
         ctl[C_WALL_Y0] = -math.inf if py else 0.0
+        ctl[C_WALL_Y1] = math.inf if py else case.tank.height  # top of the side walls
         ctl[C_CHECK_WALLS] = 1.0
         ctl[C_OX], ctl[C_OY] = g.origin
         ctl[C_UX], ctl[C_UY] = g.upper
@@ -308,10 +315,21 @@ class Simulation:
             "dt": float(self.report[R_DT]),
         }
 
-    def frame_arrays(self):
+    def free_surface(self):
+        """int8 flag of the free-surface fluid particles, div r < FREE_SURFACE_DIV_R
+        (passes.position_divergence), on the current (sorted) state."""
+        s, w = self.state, self.state.work
+        div = w.setdefault("div_r", np.zeros(s.n))
+        self.integrator.passes.position_divergence(s.x, s.rho, s.m, s.kind, w["cell"], w["cell_start"], self.prm,
+                                                   div)
+        return ((s.kind == 0) & (div < FREE_SURFACE_DIV_R)).astype(np.int8)
+
+    def frame_arrays(self, surface=None):
         s = self.state
         order = s.in_id_order()
         full = {"x": s.x, "v": s.v, "rho": s.rho, "p": self.pressure(), "m": s.m, "kind": s.kind, "id": s.pid}
+        if "surface" in self.case.output.fields:
+            full["surface"] = self.free_surface() if surface is None else surface
         return {k: np.ascontiguousarray(full[k][order]) for k in self.case.output.fields}
 
     # -------------------------------------------------------------- files
@@ -353,7 +371,13 @@ class Simulation:
 
     def write_frame(self):
         attrs = self.diagnostics() if self.case.output.energy else {}
-        self.run_file.write_frame(t=self.state.t, step=self.state.step, arrays=self.frame_arrays(), attrs=attrs)
+        surface = None
+        if self.case.probes or self.case.gauges:
+            s = self.state
+            surface = self.free_surface()
+            attrs.update(frame_probe_values(self.case, s.x, s.v, self.pressure(), s.rho, s.m, s.kind, surface))
+        self.run_file.write_frame(t=self.state.t, step=self.state.step, arrays=self.frame_arrays(surface),
+                                  attrs=attrs)
 
     def write_checkpoint(self):
         attrs = {"t": self.state.t, "step": self.state.step, "case_toml": self.case.to_toml(),
@@ -372,6 +396,7 @@ class Simulation:
             self.initialise()
             if not self.resumed:
                 self.write_frame()
+            self.energy_reference = (self.diagnostics()["total_energy"], self.energy_scale())
             frames = output_times(case, self.state.t, t_end)
             ck_int = case.output.checkpoint_interval
             # checkpoint k falls at k * interval, computed afresh (not accumulated) so that a
@@ -397,6 +422,7 @@ class Simulation:
                     elapsed = time.perf_counter() - c0
                     if status >= 10:
                         self._fail(status)
+                    self._check_energy()
                     # aim each compiled chunk at chunk_seconds of wall time
                     if elapsed > 0:
                         chunk = int(min(max(chunk * chunk_seconds / max(elapsed, 1e-6), 1), 100000))
@@ -445,6 +471,32 @@ class Simulation:
         pos = ", ".join(f"{c:.4g}" for c in s.x[row])
         vel = ", ".join(f"{c:.3g}" for c in s.v[row])
         return f"{cause}: {kind} particle id {int(s.pid[row])} at x = ({pos}) m, v = ({vel}) m/s"
+
+    def energy_scale(self):
+        """Kinetic energy plus potential energy above the lowest fluid particle (J/m)."""
+        s, ph = self.state, self.case.physics
+        f = s.kind == 0
+        g = np.asarray(ph.gravity)
+        height = -(s.x[f] @ g)  # potential per unit mass
+        d = self.diagnostics()
+        return d["kinetic_energy"] + float(np.sum(s.m[f] * (height - height.min())))
+
+    def _check_energy(self):
+        """Stop when the total energy has grown beyond ENERGY_GROWTH_LIMIT (see there)."""
+        e0, scale = self.energy_reference
+        if not scale > 0.0:
+            return
+        e = self.diagnostics()["total_energy"]
+        if e - e0 > ENERGY_GROWTH_LIMIT * scale:
+            s = self.state
+            f = np.flatnonzero(s.kind == 0)
+            fastest = int(f[np.argmax(np.einsum("ij,ij->i", s.v[f], s.v[f]))])
+            cause = (f"total energy grew by {100 * (e - e0) / scale:.1f} % of the initial kinetic + potential "
+                     f"energy ({e0:.6g} -> {e:.6g} J/m), an instability; fastest")
+            where = f"step {s.step}, t = {s.t:.6g} s"
+            keep = f"; last good checkpoint: {self.checkpoint_path}" if self.checkpoint_path.exists() else ""
+            raise SimulationError(f"run stopped at {where}: {self._particle_text(cause, fastest)}{keep}; "
+                                  f"frames kept in {self.run_path}")
 
     def _fail(self, status):
         s = self.state

@@ -386,6 +386,36 @@ def plot_error_against_time(vcase, records, png):
     plt.close(fig)
 
 
+def plot_dam_break_front(records, png):
+    """Surge front x/a against t sqrt(2g/a): every successful dam-break run, with the
+    Martin & Moyce (1952) points."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    rs = [r for r in records if r["case"] == "dam_break" and r["status"] == "ok" and "front_T" in r["metrics"]]
+    if not rs:
+        return None
+    fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
+    styles = {"riemann-limited": "-", "riemann": ":", "classic": "--"}
+    for r in rs:
+        m = r["metrics"]
+        ax.plot(m["front_T"], m["front_Z"], styles.get(r["scheme"], "-"), lw=1,
+                label=f"{r['scheme']}, {r['resolution']}")
+    ax.plot(ref.MARTIN_MOYCE_FRONT_T, ref.MARTIN_MOYCE_FRONT_Z, "ko", ms=4, label="Martin & Moyce (1952)")
+    ax.set_xlim(0, 3.5)
+    ax.set_ylim(1, 5)
+    ax.set_xlabel("T = t sqrt(2g/a)")
+    ax.set_ylabel("front x/a")
+    ax.set_title("dam break: surge front against the experiment")
+    ax.legend(fontsize=6)
+    fig.tight_layout()
+    fig.savefig(png)
+    plt.close(fig)
+    return png
+
+
 def replot(json_path):
     """Redraw the per-case plots next to a validation.json without running anything."""
     json_path = Path(json_path)
@@ -393,6 +423,7 @@ def replot(json_path):
     for name in sorted({r["case"] for r in records}):
         plot_error_against_time(CASES[name], [r for r in records if r["case"] == name],
                                 json_path.parent / f"{name}.png")
+    plot_dam_break_front(records, json_path.parent / "dam_break_front.png")
 
 
 def validate(names, out_root, level="full", log=print):
@@ -436,6 +467,8 @@ def write_report(out_root, records):
         plot_error_against_time(vcase, rs, png)
         md.append(f"![{name}]({png.name})\n")
         ordered += rs
+    if plot_dam_break_front(ordered, out_root / "dam_break_front.png"):
+        md.append("![dam break front](dam_break_front.png)\n")
     (out_root / "validation.json").write_text(json.dumps({"records": ordered, "orders": orders}, indent=1,
                                                          default=float))
     (out_root / "validation.md").write_text("\n".join(md))
