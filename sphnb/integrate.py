@@ -28,7 +28,7 @@ FAILURES = {
     FAIL_DOMAIN: "particle left the domain (over a side wall, or above twice the tank height)",
     FAIL_DENSITY_LOW: "density below the sane bound",
     FAIL_DENSITY_HIGH: "density above the sane bound",
-    FAIL_WALL: "fluid particle passed through a wall",
+    FAIL_WALL: "fluid particle beside or below the tank, under the top of its walls (through a wall, or spilled over one)",
     FAIL_DT: "time step collapsed",
 }
 

@@ -259,6 +259,7 @@ def make_passes(features: Features, cache=True):
         alpha, beta, mu = prm[P_ALPHA], prm[P_BETA], prm[P_MU]
         lj_r0, lj_d = prm[P_LJ_R0], prm[P_LJ_D]
         lx, ly = prm[P_LX], prm[P_LY]
+        gx, gy = prm[P_GX], prm[P_GY]
         w_dx = prm[P_W_DX]
         s_rho, s_ax, s_ay, s_fx, s_fy, s_xx, s_xy, s_c, s_gx, s_gy, s_tx, s_ty = sums
         xi = x[i, 0]
@@ -305,10 +306,15 @@ def make_passes(features: Features, cache=True):
             else:
                 u_l = -(vix * ex + viy * ey)
                 u_r = -(vjx * ex + vjy * ey)
+                # the Riemann u* carries a pressure-difference term, a density diffusion;
+                # it must not act on the hydrostatic part p_i - p_j = rhobar g . x_ij, or it
+                # slowly decompresses a fluid at rest (the pool's surface rose 1.5 cm/s).
+                # Shifting both states by half of it leaves (p_L + p_R)/2 as it was.
+                dp_h = 0.5 * rho_bar * (gx * dx + gy * dy)
                 if SCHEME == 1:
-                    p_star, u_star = riemann_acoustic(u_l, u_r, pi_, pj, rhoi * ci_, rhoj * cj)
+                    p_star, u_star = riemann_acoustic(u_l, u_r, pi_ - dp_h, pj + dp_h, rhoi * ci_, rhoj * cj)
                 else:
-                    p_star, u_star = riemann_limited(u_l, u_r, pi_, pj, rho_bar, 0.5 * (ci_ + cj))
+                    p_star, u_star = riemann_limited(u_l, u_r, pi_ - dp_h, pj + dp_h, rho_bar, 0.5 * (ci_ + cj))
                 # density-weighted pair average, corrected along n = -e_ij
                 wi = rhoi / (rhoi + rhoj)
                 vbx = wi * vix + (1.0 - wi) * vjx
