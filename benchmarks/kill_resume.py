@@ -82,12 +82,14 @@ def main():
             except CheckpointError as err:
                 tally["failures"].append(f"trial {k}: checkpoint refused: {err}")
                 continue
-            r = subprocess.run(sphnb("resume", ck, "--end-time", a.end, "-q", "--threads", "2"), env=env, cwd=ROOT,
-                               capture_output=True,
-                               text=True)
-            if r.returncode != 0:
-                tally["failures"].append(f"trial {k}: resume failed: {r.stderr.strip()[-300:]}")
-                continue
+            if attrs["t"] < a.end - 1e-12:  # a run killed after its last checkpoint needs no resume
+                r = subprocess.run(sphnb("resume", ck, "--end-time", a.end, "-q", "--threads", "2"), env=env,
+                                   cwd=ROOT, capture_output=True, text=True)
+                if r.returncode != 0:
+                    tally["failures"].append(f"trial {k}: resume failed: {r.stderr.strip()[-300:]}")
+                    continue
+            else:
+                tally["complete_at_kill"] = tally.get("complete_at_kill", 0) + 1
             final, fattrs = load_checkpoint(ck)
             same = set(final) == set(ref) and all(np.array_equal(final[n], ref[n]) for n in ref)
             if not same:
@@ -100,11 +102,12 @@ def main():
             print(f"trial {k:3d}: kill after {delay:5.2f} s wall, checkpoint t = {attrs['t']:.4f} s, "
                   f"resume {'identical' if same else 'DIFFERS'}", flush=True)
     print()
-    print("| trials | killed before the first checkpoint | finished before the kill | checkpoint loaded |"
-          " resumed bit-identical | failures |")
-    print("|---|---|---|---|---|---|")
+    print("| trials | killed before the first checkpoint | process had finished | final checkpoint already written |"
+          " checkpoint loaded | final state bit-identical | failures |")
+    print("|---|---|---|---|---|---|---|")
     print(f"| {tally['trials']} | {tally['killed_before_first_checkpoint']} | {tally['finished_before_kill']} | "
-          f"{tally['checkpoint_loaded']} | {tally['resumed_identical']} | {len(tally['failures'])} |")
+          f"{tally.get('complete_at_kill', 0)} | {tally['checkpoint_loaded']} | {tally['resumed_identical']} | "
+          f"{len(tally['failures'])} |")
     for f in tally["failures"]:
         print("  " + f)
     Path(a.json).parent.mkdir(parents=True, exist_ok=True)

@@ -108,6 +108,7 @@ def lean_pass(x, v, rho, p, c, m, kind, offsets, nbrs, prm, acc, drho, xsph):
     fw_c = -5.0 * a_d * inv_h * inv_h
     inv_st_r = 1.0 / st_r
     eta2 = 0.01 * h * h
+    gx, gy = prm[P_GX], prm[P_GY]
     for ii in nb.prange(x.shape[0]):
         i = np.int64(ii)
         if kind[i] != 0:
@@ -141,7 +142,8 @@ def lean_pass(x, v, rho, p, c, m, kind, offsets, nbrs, prm, acc, drho, xsph):
             du = u_l - u_r
             b = min(3.0 * max(du, 0.0), c_bar)
             p_star = 0.5 * (pi_ + pj) + 0.5 * rho_bar * b * du
-            u_star = 0.5 * (u_l + u_r) + (pi_ - pj) / (2.0 * rho_bar * c_bar)
+            dp = pi_ - pj - rho_bar * (gx * dx + gy * dy)  # the hydrostatic part left out (passes.pair_sums)
+            u_star = 0.5 * (u_l + u_r) + dp / (2.0 * rho_bar * c_bar)
             wi = rhoi / rho_sum
             vbx = wi * vix + (1.0 - wi) * vjx
             vby = wi * viy + (1.0 - wi) * vjy
