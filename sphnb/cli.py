@@ -209,6 +209,10 @@ def check(case_file, overrides):
         f"steps         about {sim.expected_steps()} to t = {case.time.end:g} s",
         f"output        {sim.out_dir}: {len(case.output.times)} listed frame times" + (f", every {case.output.interval:g} s" if case.output.interval else ""),
     ]
+    if case.probes or case.gauges:
+        sampled = [f"probe {p.name} at ({p.point[0]:g}, {p.point[1]:g}) m" for p in case.probes]
+        sampled += [f"gauge {g.name} at x = {g.x:g} m" for g in case.gauges]
+        lines.append(f"sampled       {'; '.join(sampled)}")
     click.echo("\n".join(lines))
 
 
