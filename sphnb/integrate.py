@@ -69,7 +69,7 @@ def make_integrator(passes):
     @nb.njit(cache=True)
     def evaluate(x, v, rho, p, c, m, kind, cell, cell_start, prm, acc, drho, xsph, nbr, colour):
         """Rates at the current (sorted) state: EOS, wall state, [CSF colour gradient],
-        fused pair loop, [CSF acceleration]. `colour` is the (N, dim) colour-gradient
+        fused pair loop, [CSF acceleration]. `colour` is the (N, dim + 1) colour-gradient
         buffer, touched only with the CSF model."""
         equation_of_state(rho, kind, prm, p, c)
         if WALL == 1:

@@ -105,7 +105,7 @@ CSF_MIN_TANGENTIAL = 0.1
 # shifting: below this kernel sum C_i = sum_j V_j W_ij a particle is near a free surface,
 # and only the part of its shift along the surface is kept (Sun et al. 2017)
 SHIFT_SURFACE_C = 0.9
-# free-surface flag: div r below this marks a free-surface particle (2-D; position_divergence)
+# free-surface flag: div r below this marks a free-surface particle (2-D; colour_gradient)
 FREE_SURFACE_DIV_R = 1.5
 # neighbour-list slots per thread in the pair loop (a full list is flushed, so any count works)
 LIST_CAPACITY = 256
@@ -503,17 +503,25 @@ def make_passes(features: Features, cache=True):
             out[i] = num / den
 
     @jit_par
-    def position_divergence(x, rho, m, kind, cell, cell_start, prm, out):
-        """div r_i = -sum_j V_j x_ij . grad_i W_ij over fluid and dummy-wall j: about the
-        dimension (2) inside the fluid, smaller where the support is cut by a free
-        surface. A particle with div r below FREE_SURFACE_DIV_R is on the free surface
-        (Lee et al. 2008, J. Comput. Phys. 227; Marrone et al. 2010). 0 for non-fluid rows."""
+    def colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour):
+        """Volume moments of each fluid particle over fluid and dummy-wall neighbours j
+        (repulsive boundary particles carry no volume), into the (N, 3) buffer `colour`:
+
+        colour[i, :2] = g_i = sum_j V_j grad_i W_ij, the CSF colour gradient (module
+                        docstring; Morris 2000, Adami, Hu & Adams 2010);
+        colour[i, 2]  = div r_i = -sum_j V_j x_ij . grad_i W_ij, about the dimension (2)
+                        inside the fluid and smaller where a free surface cuts the
+                        support: below FREE_SURFACE_DIV_R the particle is on the free
+                        surface (Lee et al. 2008, J. Comput. Phys. 227).
+        Zero for non-fluid rows."""
         h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
         nx = np.int64(prm[P_NX])
         ny = np.int64(prm[P_NY])
         lx, ly = prm[P_LX], prm[P_LY]
         for ii in nb.prange(x.shape[0]):
             i = np.int64(ii)
+            gx = 0.0
+            gy = 0.0
             div = 0.0
             if kind[i] == 0:
                 xi = x[i, 0]
@@ -530,42 +538,13 @@ def make_passes(features: Features, cache=True):
                             r2 = dx * dx + dy * dy
                             if r2 >= s2 or r2 == 0.0:
                                 continue
-                            div -= m[j] / rho[j] * wendland_dw_over_r(np.sqrt(r2), h, a_d) * r2
-            out[i] = div
-
-    @jit_par
-    def colour_gradient(x, rho, m, kind, cell, cell_start, prm, colour):
-        """CSF colour gradient g_i = sum_j V_j grad_i W_ij over fluid and dummy-wall
-        neighbours (module docstring; Morris 2000, Adami, Hu & Adams 2010). Zero for
-        non-fluid rows."""
-        h, a_d, s2 = prm[P_H], prm[P_AD], prm[P_SUPPORT2]
-        nx = np.int64(prm[P_NX])
-        ny = np.int64(prm[P_NY])
-        lx, ly = prm[P_LX], prm[P_LY]
-        for ii in nb.prange(x.shape[0]):
-            i = np.int64(ii)
-            gx = 0.0
-            gy = 0.0
-            if kind[i] == 0:
-                xi = x[i, 0]
-                yi = x[i, 1]
-                ci = cell[i]
-                for row in range(-REACH, REACH + 1):
-                    for seg in range(N_SEGMENTS):
-                        first, end = neighbour_span(ci, row, seg, nx, ny, PX, PY)
-                        for j in range(cell_start[first], cell_start[end]):
-                            if kind[j] == 2:  # repulsive boundary particles carry no volume
-                                continue
-                            dx = minimum_image(xi - x[j, 0], lx, PX)
-                            dy = minimum_image(yi - x[j, 1], ly, PY)
-                            r2 = dx * dx + dy * dy
-                            if r2 >= s2 or r2 == 0.0:
-                                continue
                             f = m[j] / rho[j] * wendland_dw_over_r(np.sqrt(r2), h, a_d)
                             gx += f * dx
                             gy += f * dy
+                            div -= f * r2
             colour[i, 0] = gx
             colour[i, 1] = gy
+            colour[i, 2] = div
 
     @jit_par
     def csf_acceleration(x, rho, m, kind, cell, cell_start, prm, colour, acc):
@@ -638,7 +617,6 @@ def make_passes(features: Features, cache=True):
                      ("shepard_density", shepard_density), ("pair_sums", pair_sums),
                      ("surface_sums", surface_sums), ("neighbour_chunk", neighbour_chunk),
                      ("shifting_velocity", shifting_velocity),
-                     ("colour_gradient", colour_gradient), ("position_divergence", position_divergence),
-                     ("csf_acceleration", csf_acceleration)]:
+                     ("colour_gradient", colour_gradient), ("csf_acceleration", csf_acceleration)]:
         setattr(ns, name, disk_cached(fn, f"passes.{name}:{tuple(features)}"))
     return ns

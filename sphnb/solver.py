@@ -317,12 +317,12 @@ class Simulation:
 
     def free_surface(self):
         """int8 flag of the free-surface fluid particles, div r < FREE_SURFACE_DIV_R
-        (passes.position_divergence), on the current (sorted) state."""
+        (passes.colour_gradient), on the current (sorted) state. With CSF this
+        overwrites the colour buffer with the same values the next evaluation computes."""
         s, w = self.state, self.state.work
-        div = w.setdefault("div_r", np.zeros(s.n))
-        self.integrator.passes.position_divergence(s.x, s.rho, s.m, s.kind, w["cell"], w["cell_start"], self.prm,
-                                                   div)
-        return ((s.kind == 0) & (div < FREE_SURFACE_DIV_R)).astype(np.int8)
+        self.integrator.passes.colour_gradient(s.x, s.rho, s.m, s.kind, w["cell"], w["cell_start"], self.prm,
+                                               w["colour"])  # its third column is div r
+        return ((s.kind == 0) & (w["colour"][:, 2] < FREE_SURFACE_DIV_R)).astype(np.int8)
 
     def frame_arrays(self, surface=None):
         s = self.state

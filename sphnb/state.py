@@ -74,7 +74,7 @@ class State:
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, 2, LIST_CAPACITY), np.int64),  # neighbour lists per thread
-            colour=np.zeros((n, dim)),  # CSF colour gradient g_i (passes.colour_gradient)
+            colour=np.zeros((n, dim + 1)),  # colour gradient g_i and div r_i (passes.colour_gradient)
         )
 
     def checkpoint_arrays(self):
