@@ -309,7 +309,8 @@ def make_passes(features: Features, cache=True):
                 # the Riemann u* carries a pressure-difference term, a density diffusion;
                 # it must not act on the hydrostatic part p_i - p_j = rhobar g . x_ij, or it
                 # slowly decompresses a fluid at rest (the pool's surface rose 1.5 cm/s).
-                # Shifting both states by half of it leaves (p_L + p_R)/2 as it was.
+                # Shifting both states by half of it leaves (p_L + p_R)/2 as it was. (The
+                # same correction as delta-SPH's, Antuono et al. 2012; docs/stability.md.)
                 dp_h = 0.5 * rho_bar * (gx * dx + gy * dy)
                 if SCHEME == 1:
                     p_star, u_star = riemann_acoustic(u_l, u_r, pi_ - dp_h, pj + dp_h, rhoi * ci_, rhoj * cj)
