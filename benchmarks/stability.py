@@ -37,21 +37,17 @@ CFL_CASES = [
 
 
 def energy_growth(path, case):
-    """Largest rise of the total energy above its start, relative to the start's
-    kinetic + potential energy measured from the lowest particle height."""
-    rho0, g = case.physics.rho0, case.gravity_magnitude
-    b = rho0 * case.physics.c0 ** 2 / case.physics.gamma
-    gamma = case.physics.gamma
+    """Largest rise of the stored total energy (the solver's own diagnostics, kinetic +
+    potential + elastic) above its start, relative to the start's kinetic energy plus
+    its potential energy above the lowest fluid particle (as Simulation.energy_scale)."""
+    g = case.gravity_magnitude
     totals, scale = [], None
     for t, f in frames(path):
-        fl = f["kind"] == 0
-        m, v, y, rho = f["m"][fl], f["v"][fl], f["x"][fl][:, 1], f["rho"][fl]
-        e_el = b * (((rho / rho0) ** (gamma - 1) - 1) / (rho0 * (gamma - 1)) + 1 / rho - 1 / rho0)
-        kin = 0.5 * np.sum(m * np.sum(v * v, 1))
-        pot = g * np.sum(m * y)
-        totals.append(kin + pot + np.sum(m * e_el))
+        totals.append(f["attrs"]["total_energy"])
         if scale is None:
-            scale = kin + g * np.sum(m * (y - y.min()))
+            fl = f["kind"] == 0
+            y = f["x"][fl][:, 1]
+            scale = f["attrs"]["kinetic_energy"] + g * float(np.sum(f["m"][fl] * (y - y.min())))
     totals = np.asarray(totals)
     return float((totals.max() - totals[0]) / scale) if scale else math.nan
 

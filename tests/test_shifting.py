@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 
 from sphnb.case import CaseError, parse_case
-from sphnb.kernels import wendland_c2_constant
 from sphnb.physics import shifting_pair_weight
+from sphnb.probes import wendland_values
 from sphnb.solver import Simulation
 
 BOX = """
@@ -45,9 +45,7 @@ def kernel_sums(x, h, length):
     """C_i = sum_j V_j W_ij (self included) by brute force with minimum images, V = dx^2."""
     d = x[:, None, :] - x[None, :, :]
     d -= length * np.round(d / length)
-    q = np.sqrt((d ** 2).sum(-1)) / h
-    w = np.where(q < 2.0, (1 - q / 2) ** 4 * (2 * q + 1), 0.0) * wendland_c2_constant(h, 2)
-    return w.sum(1) * 0.02 ** 2
+    return wendland_values(np.sqrt((d ** 2).sum(-1)), h).sum(1) * 0.02 ** 2
 
 
 def box(tmp_path, shifting, perturb=0.0):
