@@ -762,6 +762,7 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
             _fail(source, f"probe/gauge name {n!r} is used twice: names must be unique")
 
     _check_geometry(source, tank, lattice, h, fluids, droplets)
+    _check_size(source, tank, lattice, h)
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
         physics_table.fail(
             f"physics.background_pressure = {physics.background_pressure!r} needs a flow without a free "
@@ -980,6 +981,23 @@ def _read_output(t: _Table, name: str, time: Time) -> Output:
 # --------------------------------------------------------------------------
 # Geometry
 # --------------------------------------------------------------------------
+
+
+#: the most particles or grid cells a case may need: far beyond what one machine runs,
+#: and it stops a typo (a 1e16 m tank) from trying to allocate petabytes
+MAX_ELEMENTS = 10**9
+
+
+def _check_size(source, tank: Tank, lattice: Lattice, h: float) -> None:
+    """Refuse a case whose tank would need more than MAX_ELEMENTS particles or cells."""
+    area = tank.width * tank.height
+    particles = area / lattice.particle_area
+    cells = (tank.width + 8 * h) * (2 * tank.height + 8 * h) / h ** 2  # the grid of scene.build_scene
+    need = max(particles, cells)
+    if not need <= MAX_ELEMENTS:
+        _fail(source, f"the tank ({tank.width:g} m x {tank.height:g} m) at lattice.spacing = {lattice.spacing:g} m "
+                      f"would need about {need:.3g} particles or grid cells (limit {MAX_ELEMENTS:.0e}): "
+                      "make the tank smaller or the spacing larger")
 
 
 def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, droplets) -> None:

@@ -126,6 +126,9 @@ def _simulation(case, out):
         return Simulation.from_case(case, out_dir=out)
     except (ConfigurationError, ValueError) as err:
         _fail(str(err), EXIT_BAD_INPUT)
+    except MemoryError:
+        _fail(f"{case.source}: not enough memory for this case's particles and grid: make the tank smaller or "
+              "the spacing larger", EXIT_BAD_INPUT)
 
 
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
