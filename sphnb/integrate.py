@@ -309,16 +309,22 @@ def make_integrator(passes, cache=True):
         step = rec.step
         nbr = W.nbr
         status = STEP_LIMIT
-        code, dt_next = inspect(P, prm, ctl, report)  # the step size, and a start that is already bad
-        if code != 0:
-            max_steps = 0
-            status = code
-        for _ in range(max_steps):
+        taken = 0
+        while True:
+            # the health checks and the step size of the current state, from this one call
+            # site only: two inlined copies of `inspect` may round the step size differently
+            # (measured: one ulp), and then a run cut into calls at other places (a resume,
+            # another chunk size) would not be bit-identical to an uninterrupted one
+            code, dt = inspect(P, prm, ctl, report)
+            if code != 0:
+                status = code
+                break
+            if taken >= max_steps:
+                break
             remaining = t_stop - t
             if remaining <= 1e-12 * max(1.0, abs(t_stop)):
                 status = REACHED_STOP
                 break
-            dt = dt_next
             if dt < ctl.dt_min:
                 rec.dt = dt
                 status = FAIL_DT
@@ -339,14 +345,11 @@ def make_integrator(passes, cache=True):
             kick(P, W, prm, dt)  # corrected state
             t += dt
             step += 1
+            taken += 1
             if SHEPARD and ctl.shepard_interval > 0 and step % ctl.shepard_interval == 0:
                 shepard_density(fields(P, W), prm, g, (W.scratch,), nbr)
                 copy_into(P.rho, W.scratch)
             rec.dt = dt
-            code, dt_next = inspect(P, prm, ctl, report)
-            if code != 0:
-                status = code
-                break
         rec.t = t
         rec.step = step
         rec.capacity = nbr.shape[2]

@@ -154,6 +154,24 @@ def test_resume_is_bit_identical(coarse_splash, tmp_path):
     assert [t for _, t, _ in list_frames(part.run_path)][-1] == pytest.approx(0.05)
 
 
+@pytest.mark.parametrize("slip", ["false", "true"])
+def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path, slip):
+    """One compiled call of many steps and one call per step give the same state, bit for bit.
+
+    Every chunk boundary, resume and checkpoint cuts the time loop into calls; the step size
+    must come from the same code in every case. (Before the fix, the free-slip splash took
+    a step one ulp shorter at step 65 when the loop was cut there.)"""
+    case = case_from("splash", *COARSE_SPLASH, f"tank.free_slip={slip}", "output.times=[]")
+    whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
+    for sim in (whole, cut):
+        sim.initialise()
+    whole.advance(0.03, 100000)
+    while cut.state.t < 0.03 - 1e-12:
+        cut.advance(0.03, 1)
+    assert whole.state.step == cut.state.step > 60
+    assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
+
+
 @pytest.mark.parametrize("c0, checkpointed", [(1.5, False), (5.0, True)])
 def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path, c0, checkpointed):
     """A far too low sound speed: at c0 = 1.5 m/s the hydrostatic pool is already beyond the
