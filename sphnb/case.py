@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, NoReturn, Sequence
 
-from .options import Calibration, Choice, LatticeKind, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, Choice, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_stiffness
 from .physics.kernel import SUPPORT
 from .schema import ALWAYS_WRITTEN_FIELDS, ARRAY_SECTIONS, OUTPUT_FIELDS, REQUIRED, SECTIONS, Derived, Key
@@ -315,6 +315,8 @@ class Tank:
     periodic: tuple[bool, bool] = (False, False)
     #: dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i
     free_slip: bool = False
+    #: what a fluid particle leaving the domain does: stop the run or be removed
+    outflow: Outflow = Outflow.STOP
 
 
 @dataclass(frozen=True)
@@ -815,6 +817,7 @@ def _read_tank(t: _Table) -> Tank:
         repulsive_strength=t.read("repulsive_strength"),
         periodic=t.read("periodic"),
         free_slip=t.read("free_slip"),
+        outflow=t.read("outflow"),
     )
 
 

@@ -75,6 +75,7 @@ class ProgressDisplay:
 
 def _execute(sim, end_time, quiet, overwrite=False):
     """Run a prepared simulation, mapping every expected failure to one line."""
+    from .options import Outflow
     from .output import CheckpointError, OutputError
     from .solver import ConfigurationError, SimulationError
 
@@ -97,8 +98,12 @@ def _execute(sim, end_time, quiet, overwrite=False):
               f"continue with `sphnb resume {sim.checkpoint_path}`", EXIT_INTERRUPTED)
     display.finish()
     if not quiet:
+        removed = ""
+        if sim.case.tank.outflow == Outflow.REMOVE:
+            count, mass = sim.removed()
+            removed = f"; {count} fluid particles ({mass:.4g} kg{'/m' if sim.case.dimension == 2 else ''}) left the domain and were removed"
         click.echo(f"finished t = {result.t:g} s in {result.step} steps, {result.wall_s:.1f} s wall "
-                   f"({result.steps_per_s:.0f} steps/s); frames: {sim.run_path}; "
+                   f"({result.steps_per_s:.0f} steps/s){removed}; frames: {sim.run_path}; "
                    f"ParaView: {sim.run_path.with_suffix('.xdmf')}; checkpoint: {sim.checkpoint_path}")
 
 

@@ -29,6 +29,7 @@ from .jit import closure, term
 import numpy as np
 
 from .vec import load, norm2, sub, take, wrap_separation
+from .options import REMOVED
 
 OUT_OF_DOMAIN = -1
 #: cells per kernel support: neighbours lie within REACH cells in each direction
@@ -155,36 +156,42 @@ def cell_index(xi, g, dim):
 
 
 def make_sorter(dim):
-    """`counting_sort(x, g, cell_of, cell_start, order, cell_sorted)`, compiled for `dim`."""
+    """`counting_sort(x, kind, g, cell_of, cell_start, order, cell_sorted)`, compiled for `dim`."""
 
     @nb.njit(cache=True)
-    def counting_sort(x, g, cell_of, cell_start, order, cell_sorted):
+    def counting_sort(x, kind, g, cell_of, cell_start, order, cell_sorted):
         """Stable counting sort of the particles by cell.
 
-        Fills `cell_start` (cell offsets, n_cells + 1 entries), `order` (sorted position ->
-        old row) and `cell_sorted` (cell of each sorted particle). Returns the first row
-        outside the grid (or -1) and the largest number of particles in one cell."""
-        n_cells = cell_start.shape[0] - 1
-        for c in range(n_cells + 1):
+        `cell_start` has n_cells + 2 entries: one bin per grid cell and, after them, a parking
+        bin that no neighbour walk visits, for particles of kind REMOVED (they sort to the end).
+        Fills `cell_start` (bin offsets), `order` (sorted position -> old row) and
+        `cell_sorted` (bin of each sorted particle). Returns the first row outside the grid
+        (or -1) and the largest number of particles in one grid cell."""
+        n_cells = cell_start.shape[0] - 2
+        for c in range(n_cells + 2):
             cell_start[c] = 0
         for i in range(x.shape[0]):
-            c = cell_index(load(x, i, dim), g, dim)
-            if c < 0:
-                return i, 0
+            if kind[i] == REMOVED:
+                c = n_cells
+            else:
+                c = cell_index(load(x, i, dim), g, dim)
+                if c < 0:
+                    return i, 0
             cell_of[i] = c
             cell_start[c + 1] += 1
         most = 0
-        for c in range(n_cells):
-            most = max(most, cell_start[c + 1])
+        for c in range(n_cells + 1):
+            if c < n_cells:
+                most = max(most, cell_start[c + 1])
             cell_start[c + 1] += cell_start[c]
-        # cell_start[c] is the running insertion point of cell c; restored afterwards
+        # cell_start[c] is the running insertion point of bin c; restored afterwards
         for i in range(x.shape[0]):
             c = cell_of[i]
             k = cell_start[c]
             order[k] = i
             cell_sorted[k] = c
             cell_start[c] = k + 1
-        for c in range(n_cells, 0, -1):
+        for c in range(n_cells + 1, 0, -1):
             cell_start[c] = cell_start[c - 1]
         cell_start[0] = 0
         return -1, most
@@ -336,10 +343,11 @@ def grid_pairs(x, spec, radius):
     g = spec.params()
     sort, all_neighbours = _pair_finder(dim, spec.periodic)
     cell_of = np.empty(n, np.int64)
-    cell_start = np.empty(spec.n_cells + 1, np.int64)
+    cell_start = np.empty(spec.n_cells + 2, np.int64)
     order = np.empty(n, np.int64)
     cell_sorted = np.empty(n, np.int64)
-    bad, most = sort(np.ascontiguousarray(x, dtype=np.float64), g, cell_of, cell_start, order, cell_sorted)
+    bad, most = sort(np.ascontiguousarray(x, dtype=np.float64), np.zeros(n, np.int8), g, cell_of, cell_start,
+                     order, cell_sorted)
     if bad >= 0:
         raise ValueError(f"particle {bad} lies outside the grid")
     xs = np.ascontiguousarray(x[order], dtype=np.float64)

@@ -21,9 +21,9 @@ import numba as nb
 import numpy as np
 
 from .features import NO_WALL
-from .grid import SIDE, make_sorter, wrap_into_period
+from .grid import SIDE, cell_index, make_sorter, wrap_into_period
 from .loops import LISTS, disk_cached, parallel_jit
-from .options import FLUID, WallModel
+from .options import FLUID, REMOVED, WallModel
 from .passes import Fields
 from .physics.eos import tait_pressure, tait_sound_speed
 from .physics.timestep import acoustic_limit, force_limit
@@ -63,6 +63,7 @@ class Control(NamedTuple):
     hi_z: float
     top: float  # the side walls end here: above it a splash may pass
     shepard_interval: int  # Shepard re-initialisation every so many steps (0: never)
+    remove_outflow: bool  # a fluid particle leaving the domain is removed (else the run stops)
 
 
 class Stepper:
@@ -142,14 +143,28 @@ def make_stepper(dim, periodic, cache=True):
     @jit
     def sort_particles(P, W, g):
         """Bin into cells and reorder; returns (first row outside the grid or -1, fullest cell)."""
-        bad, most = counting_sort(P.x, g, W.cell_of, W.cell_start, W.order, W.cell)
+        bad, most = counting_sort(P.x, P.kind, g, W.cell_of, W.cell_start, W.order, W.cell)
         if bad < 0:
             reorder(P, W)
         return bad, most
 
+    @jit
+    def left_the_domain(xi, g, ctl):
+        """Outside the grid, or beyond a side wall's outer face above its top (over the wall)."""
+        if cell_index(xi, g, DIM) < 0:
+            return True
+        if xi[VERTICAL] >= ctl.top:
+            lo = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)
+            hi = take(ctl.hi_x, ctl.hi_y, ctl.hi_z, DIM)
+            for a in range(VERTICAL):
+                if xi[a] < lo[a] or xi[a] > hi[a]:
+                    return True
+        return False
+
     @par
-    def kick_drift(P, W, prm, g, dt):
-        """v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho (fluid only)."""
+    def kick_drift(P, W, prm, g, ctl, dt):
+        """v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho (fluid only); with
+        ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED."""
         x = P.x  # one assignment per array (see equation_of_state)
         v = P.v
         rho = P.rho
@@ -169,6 +184,8 @@ def make_stepper(dim, periodic, cache=True):
                     if PERIODIC[a]:
                         x[i, a] = wrap_into_period(x[i, a], lengths[a])
                 rhoh[i] = rho[i] + half * drho[i]
+                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+                    kind[i] = REMOVED
             else:
                 for a in range(DIM):
                     vh[i, a] = 0.0
@@ -257,8 +274,8 @@ def make_stepper(dim, periodic, cache=True):
         for i in range(src.shape[0]):
             dst[i] = src[i]
 
-    names = ["equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "kick", "inspect",
-             "lists_for", "copy_into"]
+    names = ["equation_of_state", "fields", "reorder", "sort_particles", "left_the_domain", "kick_drift", "kick",
+             "inspect", "lists_for", "copy_into"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
 
@@ -333,7 +350,7 @@ def make_integrator(passes, cache=True):
                 dt = remaining
             elif dt > 0.5 * remaining:
                 dt = 0.5 * remaining  # two even steps instead of a sliver at the end
-            kick_drift(P, W, prm, g, dt)
+            kick_drift(P, W, prm, g, ctl, dt)
             bad, most = sort_particles(P, W, g)
             if bad >= 0:
                 rec.bad = bad

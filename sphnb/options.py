@@ -85,10 +85,19 @@ class Kind(IntEnum):
     FLUID = 0
     DUMMY_WALL = 1
     REPULSIVE_WALL = 2
+    REMOVED = 3  # a fluid particle that left the domain with `tank.outflow = "remove"`
+
+
+class Outflow(Choice):
+    """What a fluid particle leaving the domain does to the run."""
+
+    STOP = 0, "stop"
+    REMOVE = 1, "remove"
 
 
 # plain integers for compiled code and array comparisons
 FLUID = int(Kind.FLUID)
 DUMMY_WALL = int(Kind.DUMMY_WALL)
 REPULSIVE_WALL = int(Kind.REPULSIVE_WALL)
-KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary"}
+REMOVED = int(Kind.REMOVED)
+KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary", REMOVED: "removed"}

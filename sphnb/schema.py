@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .options import Calibration, LatticeKind, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
 
 # --------------------------------------------------------------------------
 # Building blocks
@@ -152,6 +152,11 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i; "
             "in the Martin & Moyce dam break this removes the drag that held the column at the wall "
             "(see docs/validation.md)"),
+        Key("outflow", "choice", Outflow.STOP,
+            "a fluid particle that leaves the domain (over a side wall's top, or out of the grid, which "
+            "reaches twice the tank's height): `stop` ends the run with a message naming it; `remove` takes "
+            "it out and goes on, with the count and mass removed in every frame's attributes",
+            choices=tuple(Outflow)),
     ),
     "lattice": (
         Key("kind", "choice", LatticeKind.STAGGERED,

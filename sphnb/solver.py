@@ -17,9 +17,9 @@ from .case import parse_case
 from .diagnostics import bulk_diagnostics, energy_budget, free_surface_flag, surface_length
 from .features import features_for
 from .integrate import (
-    FAIL_DENSITY_HIGH, FAIL_DENSITY_LOW, FAIL_DT, FAILURES, REACHED_STOP, REPORT, Control, make_integrator,
+    FAIL_DENSITY_HIGH, FAIL_DENSITY_LOW, FAIL_DOMAIN, FAIL_DT, FAILURES, REACHED_STOP, REPORT, Control, make_integrator,
 )
-from .options import FLUID, KIND_NAMES, SurfaceTensionModel, WallModel
+from .options import FLUID, KIND_NAMES, REMOVED, Outflow, SurfaceTensionModel, WallModel
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .params import make_params
 from .passes import make_passes
@@ -121,6 +121,7 @@ def control(case, scene, limits):
         hi_z=math.inf,
         top=math.inf if py else case.tank.height,  # the side walls end at the tank's top
         shepard_interval=int(case.physics.shepard_interval),
+        remove_outflow=case.tank.outflow == Outflow.REMOVE,
     )
 
 
@@ -302,9 +303,15 @@ class Simulation:
         s = self.state
         return free_surface_flag(s.particles, s.work, self.prm, self.passes, self.grid_params)
 
+    def removed(self):
+        """(count, mass) of the fluid particles removed so far with `tank.outflow = "remove"`."""
+        gone = self.state.kind == REMOVED
+        return int(np.count_nonzero(gone)), float(np.sum(self.state.m[gone]))
+
     def frame_arrays(self, surface=None):
         s = self.state
         order = s.in_id_order()
+        order = order[s.kind[order] != REMOVED]  # removed particles are not in the frames
         full = {"x": s.x, "v": s.v, "rho": s.rho, "p": self.pressure(), "m": s.m, "kind": s.kind, "id": s.pid}
         if "surface" in self.case.output.fields:
             full["surface"] = self.free_surface() if surface is None else surface
@@ -349,6 +356,8 @@ class Simulation:
 
     def write_frame(self):
         attrs = self.diagnostics() if self.case.output.energy else {}
+        if self.case.tank.outflow == Outflow.REMOVE:
+            attrs["removed_particles"], attrs["removed_mass"] = self.removed()
         surface = None
         if self.case.probes or self.case.gauges:
             s = self.state
@@ -502,6 +511,9 @@ class Simulation:
             text = f"{cause} (dt = {rep['dt']:.3g} s)"
         else:  # a domain failure stops before the reorder, so the row still indexes the state
             text = self._particle_text(cause, row)
+        if status == FAIL_DOMAIN:
+            text += ' (tank.outflow = "remove" takes such particles out and goes on)'
+
         keep = f"; last good checkpoint: {self.checkpoint_path}" if self.checkpoint_path.exists() else ""
         raise SimulationError(f"run stopped at {where}: {text}{keep}; frames kept in {self.run_path}")
 

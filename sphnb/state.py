@@ -41,7 +41,7 @@ class Work(NamedTuple):
     cell_of: np.ndarray  # cell of each row before the sort (then the sort's cursor)
     cell: np.ndarray  # cell of each row after the sort
     order: np.ndarray  # sorted row -> previous row
-    cell_start: np.ndarray  # first row of each cell (n_cells + 1)
+    cell_start: np.ndarray  # first row of each cell, then of the parking bin of removed particles (n_cells + 2)
     wide: np.ndarray  # (N, 3 dim + 3) the reorder's gather buffer
     scratch: np.ndarray  # (N,) e.g. the Shepard densities before they replace rho
     tmp_kind: np.ndarray
@@ -106,7 +106,7 @@ class State:
             cell_of=np.zeros(n, np.int64),
             cell=np.zeros(n, np.int64),
             order=np.zeros(n, np.int64),
-            cell_start=np.zeros(n_cells + 1, np.int64),
+            cell_start=np.zeros(n_cells + 2, np.int64),
             wide=np.zeros((n, 3 * dim + 3)),
             scratch=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),

@@ -68,9 +68,12 @@ def hydrostatic_metrics(path, case):
     scale = case.physics.rho0 * G * depth
     h = case.h
     interior = (x[:, 1] < depth - 2 * h) & (x[:, 0] > 2 * h) & (x[:, 0] < case.tank.width - 2 * h)
-    err = np.abs(p[interior] - case.physics.rho0 * G * (depth - x[interior, 1])) / scale
+    diff = (p[interior] - case.physics.rho0 * G * (depth - x[interior, 1])) / scale
+    err = np.abs(diff)
     outside = np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > case.tank.width) | (x[:, 1] < 0))
+    # the noise: the spread of p - rho0 g (H - y) over the interior, apart from its mean offset
     return {"pressure_error_mean": float(np.mean(err)), "pressure_error_max": float(np.max(err)),
+            "pressure_bias": float(np.mean(diff)), "pressure_noise": float(np.std(diff)),
             "max_speed_end": float(np.max(np.linalg.norm(f["v"][fl], axis=1))), "penetrations": int(outside), "t": t}
 
 

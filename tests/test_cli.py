@@ -9,7 +9,12 @@ import pytest
 from click.testing import CliRunner
 
 from sphnb.cli import main
-from sphnb.output import load_checkpoint
+import numpy as np
+
+from sphnb.options import FLUID, REMOVED
+from sphnb.case import parse_case
+from sphnb.output import list_frames, load_checkpoint, read_frame
+from sphnb.solver import Simulation
 
 from conftest import COARSE_SPLASH, CONFIGS, same_state
 
@@ -162,3 +167,72 @@ def test_sigint_and_sigkill_then_resume_match_an_uninterrupted_run(tmp_path):
     times = [t for _, t, _ in list_frames(out / "splash.h5")]
     assert times == sorted(times) and times[-1] == pytest.approx(0.4)
     assert same_state(state, reference)
+
+
+THROWN = """
+[case]
+name = "thrown"
+[tank]
+width = 1.0
+height = 0.4
+outflow = "{outflow}"
+[lattice]
+kind = "square"
+spacing = 0.02
+[smoothing]
+ratio = 1.3
+[[fluid]]
+lower = [0.0, 0.0]
+upper = [1.0, 0.2]
+[[droplet]]
+centre = [0.85, 0.32]
+radius = 0.05
+velocity = [2.0, 2.0]
+[physics]
+c0 = 20.0
+[time]
+end = 0.15
+[output]
+interval = 0.05
+energy = true
+"""
+
+
+def test_outflow_stop_names_the_particle_and_remove_goes_on(tmp_path):
+    """A droplet thrown over the right wall: `stop` ends the run with exit 3 and a message that
+    names the particle and the option; `remove` takes it out, keeps every other particle,
+    and accounts for the mass that left in each frame and in the final message."""
+    stop = invoke("run", write(tmp_path, THROWN.format(outflow="stop")), "--out", tmp_path / "stop", "--quiet")
+    assert_one_line_error(stop, 3, "left the domain", "fluid particle id", 'tank.outflow = "remove"')
+
+    out = tmp_path / "remove"
+    r = invoke("run", write(tmp_path, THROWN.format(outflow="remove"), "remove.toml"), "--out", out)
+    assert r.exit_code == 0, r.output
+    line = [l for l in r.output.splitlines() if l.startswith("finished")][0]
+    frames = [read_frame(out / "thrown.h5", name) for name, _, _ in list_frames(out / "thrown.h5")]
+    first, last = frames[0], frames[-1]
+    removed = last["attrs"]["removed_particles"]
+    assert 5 <= removed <= 25  # the droplet holds 21 particles; most go over the wall
+    assert f"{removed} fluid particles" in line and "left the domain and were removed" in line
+    n0 = np.count_nonzero(first["kind"] == FLUID)
+    for f in frames:
+        a = f["attrs"]
+        kept = np.count_nonzero(f["kind"] == FLUID)
+        assert kept + a["removed_particles"] == n0  # removed rows are not in the frames
+        assert not np.any(f["kind"] == REMOVED)
+        assert a["mass"] + a["removed_mass"] == pytest.approx(first["attrs"]["mass"], rel=1e-12)
+        inside = f["x"][f["kind"] == FLUID]
+        assert np.all((inside[:, 0] > -0.05) & (inside[:, 0] < 1.05))
+    # the checkpoint keeps them, marked, so that a resumed run goes on without them
+    arrays, _ = load_checkpoint(out / "checkpoint.h5")
+    assert np.count_nonzero(arrays["kind"] == REMOVED) == removed
+    # removal happens inside the compiled loop, at the same step however the run is cut
+    case = parse_case(THROWN.format(outflow="remove"))
+    whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
+    for sim in (whole, cut):
+        sim.initialise()
+    whole.advance(0.15, 100000)
+    while cut.state.t < 0.15 - 1e-12:
+        cut.advance(0.15, 7)
+    assert whole.removed() == cut.removed() == (removed, pytest.approx(last["attrs"]["removed_mass"]))
+    assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
