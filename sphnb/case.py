@@ -418,6 +418,8 @@ class Physics:
     shifting: float = 0.0
     #: delta-SPH density diffusion coefficient delta (0: off), hydrostatic part removed
     density_diffusion: float = 0.0
+    #: the pressure force along B_ij grad W_ij, B_i the inverse of the kernel's moment matrix
+    kernel_correction: bool = False
 
 
 @dataclass(frozen=True)
@@ -938,6 +940,7 @@ def _read_physics(t: _Table) -> Physics:
         background_pressure=t.read("background_pressure"),
         shifting=t.read("shifting"),
         density_diffusion=t.read("density_diffusion"),
+        kernel_correction=t.read("kernel_correction"),
     )
 
 

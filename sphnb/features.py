@@ -27,6 +27,7 @@ class Features(NamedTuple):
     shifting: bool = False
     density_diffusion: bool = False
     free_slip: bool = False
+    kernel_correction: bool = False
 
     @property
     def pairwise(self):
@@ -58,4 +59,5 @@ def features_for(case):
         shifting=ph.shifting > 0.0,
         density_diffusion=ph.density_diffusion > 0.0,
         free_slip=bool(case.tank.free_slip) and not all(periodic) and case.tank.wall == WallModel.DUMMY,
+        kernel_correction=bool(ph.kernel_correction),
     )

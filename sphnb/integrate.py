@@ -287,7 +287,8 @@ def make_integrator(passes, cache=True):
     DUMMY = features.wall == WallModel.DUMMY
     SHEPARD = bool(features.shepard)
     CSF = features.csf
-    MOMENTS = CSF or bool(features.shifting)  # colour gradient and div r: CSF normals, shifting's surface
+    # colour gradient, div r and B_i: CSF normals, shifting's surface, the kernel correction
+    MOMENTS = CSF or bool(features.shifting) or bool(features.kernel_correction)
     fluid_rates = passes.fluid_rates
     wall_state = passes.wall_state
     shepard_density = passes.shepard_density

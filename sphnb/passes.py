@@ -11,8 +11,8 @@ a `PassParts`, handed to the CPU shell `gather_pass`; none walks neighbours itse
                      the shifting sums (docs/method.md, "Balance equations")
     wall_state       pressure, density and sound speed of the dummy wall particles
     shepard_density  Shepard-corrected density summation
-    volume_moments   colour gradient g_i and position divergence div r_i (CSF normals, the
-                     free-surface flag, the CSF surface energy)
+    volume_moments   colour gradient g_i, position divergence div r_i (CSF normals, the
+                     free-surface flag, the CSF surface energy) and the kernel correction B_i
     csf_acceleration continuum surface force from the curvature of the normals
     pair_potential   each fluid particle's half of the pairwise surface-tension energy
 
@@ -29,6 +29,9 @@ from .features import NO_WALL
 from .loops import disk_cached, gather_pass, inline_jit
 from .params import gravity
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, Scheme, WallModel
+from .physics.correction import (
+    correction_matrix, identity, load_matrix, matvec, mean_matvec, outer_axpy, zero_matrix,
+)
 from .physics.diffusion import density_diffusion_pair, hydrostatic_density_difference
 from .physics.eos import tait_density, tait_sound_speed
 from .physics.kernel import wendland_dw_over_r, wendland_w
@@ -56,7 +59,7 @@ class Fields(NamedTuple):
     kind: np.ndarray  # particle kinds (sphnb.options)
     cell: np.ndarray  # cell of each row
     cell_start: np.ndarray  # first row of each cell
-    colour: np.ndarray  # (N, dim + 1): colour gradient g_i and div r_i (volume_moments)
+    colour: np.ndarray  # (N, dim + 1 + dim^2): colour gradient g_i, div r_i, correction B_i (volume_moments)
 
 
 class PassParts(NamedTuple):
@@ -179,24 +182,32 @@ def geometry_passes(dim, periodic, cache=True):
         colour = out[0]
         for k in range(DIM + 1):
             colour[i, k] = 0.0
+        b = identity(DIM)
+        for k in range(DIM * DIM):
+            colour[i, DIM + 1 + k] = b[k]
 
     @jit
     def moments_begin(i, S, prm):
-        return 0.0, (zeros(DIM), 0.0)
+        return 0.0, (zeros(DIM), 0.0, zero_matrix(DIM))
 
     @jit
     def moments_pair(i, j, d, r2, S, prm, mine, acc):
-        """g_i += V_j grad_i W_ij; div r_i -= V_j x_ij . grad_i W_ij (over fluid and dummy walls)."""
+        """g_i += V_j grad_i W_ij; M_i -= V_j x_ij (x) grad_i W_ij, div r_i = trace M_i (over
+        fluid and dummy walls)."""
         if S.kind[j] == REPULSIVE_WALL:
             return acc
         f = S.m[j] / S.rho[j] * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
-        return axpy(acc[0], f, d), acc[1] - f * r2
+        return axpy(acc[0], f, d), acc[1] - f * r2, outer_axpy(acc[2], -f, d)
 
     @jit
     def moments_end(i, mine, acc, S, prm, out):
+        """Stores g_i, div r_i and the kernel correction B_i (physics.correction)."""
         colour = out[0]
         store(colour, i, acc[0])
         colour[i, DIM] = acc[1]
+        b = correction_matrix(acc[2], acc[1], DIM)
+        for k in range(DIM * DIM):
+            colour[i, DIM + 1 + k] = b[k]
 
     volume_moments = PassParts(is_fluid, zero_moments, moments_begin, moments_pair, moments_end)
 
@@ -242,6 +253,7 @@ def make_passes(features, cache=True):
     USE_SHIFT = bool(features.shifting)
     USE_DIFFUSION = bool(features.density_diffusion)
     FREE_SLIP = bool(features.free_slip)
+    KERNEL_CORRECTION = bool(features.kernel_correction)
     REPULSIVE = features.wall == WallModel.REPULSIVE
     jit = inline_jit(cache)
 
@@ -250,7 +262,9 @@ def make_passes(features, cache=True):
     @jit
     def rates_begin(i, S, prm):
         rho_i = S.rho[i]
-        own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i])
+        # B_i of the kernel correction (from volume_moments), or a placeholder the pairs ignore
+        b_i = load_matrix(S.colour, i, DIM + 1, DIM) if KERNEL_CORRECTION else identity(DIM)
+        own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i)
         z = zeros(DIM)
         # sums: sum V_j (v_i - v*).gradW, a, pair force, XSPH, a fluid neighbour at a free
         # surface (shifting), the shifting gradient
@@ -260,7 +274,7 @@ def make_passes(features, cache=True):
     def rates_pair(i, j, d, r2, S, prm, own, sums):
         """One neighbour's share of continuity, momentum, XSPH and the shifting sums
         (docs/method.md, "Balance equations"); dummy walls enter with the mirror velocity."""
-        v_i, rho_i, inv_rho_i, p_i, c_i = own
+        v_i, rho_i, inv_rho_i, p_i, c_i, b_i = own
         s_rho, a, f, xs, near, s_t = sums
         k_j = S.kind[j]
         r = np.sqrt(r2)
@@ -301,6 +315,12 @@ def make_passes(features, cache=True):
             rho_h = hydrostatic_density_difference(rho_bar, c_i, c_j, gravity(prm, DIM), d)
             s_rho += (0.5 * prm.diffusion * inv_rho_i) * density_diffusion_pair(rho_i, rho_j, rho_h, vol_j, fw)
         fp = -2.0 * vol_j * p_star * inv_rho_i
+        if KERNEL_CORRECTION:  # the pressure force along B_ij grad_i W_ij (physics.correction)
+            if k_j == FLUID:
+                a = axpy(a, fp, mean_matvec(b_i, load_matrix(S.colour, j, DIM + 1, DIM), grad))
+            else:
+                a = axpy(a, fp, matvec(b_i, grad))
+            fp = 0.0
         if USE_AV:
             fp -= m_j * monaghan_viscosity(dot(sub(v_i, v_j), d), r2, prm.h, 0.5 * (c_i + c_j), rho_bar,
                                            prm.alpha, prm.beta)

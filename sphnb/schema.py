@@ -178,8 +178,8 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("upper", "vector", REQUIRED, "top-right corner (m)", note="inside the tank, > lower"),
         Key("velocity", "vector", (0.0, 0.0), "initial velocity (m/s)"),
         Key("hydrostatic", "boolean", True,
-            "start at `rho(y) = rho0 (1 + rho0 g (top - y)/B)^(1/gamma)` when gravity points down; "
-            "otherwise rho0"),
+            "start at the Tait fluid's equilibrium `rho(y) = rho0 (1 + (gamma-1)/gamma rho0 g (top - y)/B)^(1/(gamma-1))` "
+            "when gravity points down; otherwise rho0"),
         Key("velocity_field", "choice", VelocityField.UNIFORM,
             "`linear`: velocity + velocity_gradient (x - block centre); `taylor-green`: u = -A cos kx sin ky, "
             "v = A sin kx cos ky, k = 2 pi / block width", choices=tuple(VelocityField)),
@@ -238,6 +238,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "`-A h U sum_j [1 + 0.2 (W_ij/W(dx))^4] V_j grad_i W_ij` (U the reference speed; delta-plus SPH, "
             "Sun et al. 2017, corresponds to A = 4); near a free surface only along it, and not at all at it",
             Range(0, 50)),
+        Key("kernel_correction", "boolean", False,
+            "the pressure force along `(B_i + B_j)/2 grad_i W_ij`, B_i the inverse of the kernel's moment matrix "
+            "`-sum_j V_j x_ij (x) grad_i W_ij`, blended to the identity towards a free surface; exact for a "
+            "linear pressure (a pool at rest) on any lattice (Bonet & Lok 1999)"),
     ),
     "time": (
         Key("end", "number", REQUIRED, "end time (s)", POSITIVE),

@@ -111,7 +111,7 @@ class State:
             scratch=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
-            colour=np.zeros((n, dim + 1)),
+            colour=np.zeros((n, dim + 1 + dim * dim)),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
         )
 

@@ -20,6 +20,7 @@ from .case import load_case
 from .diagnostics import nearest_distance
 from .options import FLUID, SurfaceTensionModel
 from .output import list_frames, read_frame
+from .physics.eos import hydrostatic_density, tait_pressure, tait_stiffness
 
 G = ref.G
 
@@ -70,10 +71,19 @@ def hydrostatic_metrics(path, case):
     interior = (x[:, 1] < depth - 2 * h) & (x[:, 0] > 2 * h) & (x[:, 0] < case.tank.width - 2 * h)
     diff = (p[interior] - case.physics.rho0 * G * (depth - x[interior, 1])) / scale
     err = np.abs(diff)
+    # rho0 g (H - y) is the pressure of an incompressible pool; the Tait fluid is denser below,
+    # so its own equilibrium pressure is larger by up to g H / (2 c0^2) of rho0 g H (0.5 % at the
+    # bottom of this tank at c0 = 31 m/s): the error against that profile is what converges
+    ph = case.physics
+    b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
+    exact = tait_pressure(hydrostatic_density(depth - x[interior, 1], ph.rho0, b, ph.gamma, G), ph.rho0, b, ph.gamma)
+    diff_exact = (p[interior] - ph.background_pressure - exact) / scale
     outside = np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > case.tank.width) | (x[:, 1] < 0))
     # the noise: the spread of p - rho0 g (H - y) over the interior, apart from its mean offset
     return {"pressure_error_mean": float(np.mean(err)), "pressure_error_max": float(np.max(err)),
             "pressure_bias": float(np.mean(diff)), "pressure_noise": float(np.std(diff)),
+            "pressure_error_mean_tait": float(np.mean(np.abs(diff_exact))),
+            "pressure_noise_tait": float(np.std(diff_exact)),
             "max_speed_end": float(np.max(np.linalg.norm(f["v"][fl], axis=1))), "penetrations": int(outside), "t": t}
 
 

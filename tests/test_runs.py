@@ -55,15 +55,18 @@ energy = true
 # the plain Riemann solver with every pair term; the other two schemes with the feature sets
 # of the splash (no laminar viscosity) and of the classic dam break (no surface tension either),
 # which other tests compile anyway
-MOMENTUM_CASES = {"riemann": [], "riemann-limited": ["physics.viscosity=0"],
-                  "classic": ["physics.viscosity=0", "physics.surface_tension=0"]}
+MOMENTUM_CASES = {"riemann": ("riemann", []), "riemann-limited": ("riemann-limited", ["physics.viscosity=0"]),
+                  "classic": ("classic", ["physics.viscosity=0", "physics.surface_tension=0"]),
+                  # (B_i + B_j)/2 is symmetric in the pair, so the corrected force stays antisymmetric
+                  "kernel-correction": ("riemann-limited", ["physics.viscosity=0", "physics.kernel_correction=true"])}
 
 
-@pytest.mark.parametrize("scheme", list(MOMENTUM_CASES))
-def test_linear_momentum_is_conserved_without_walls_and_gravity(scheme, tmp_path):
+@pytest.mark.parametrize("label", list(MOMENTUM_CASES))
+def test_linear_momentum_is_conserved_without_walls_and_gravity(label, tmp_path):
     """A free blob with random velocities: every pair term is antisymmetric, so
     sum m dv/dt = 0 and the total momentum stays constant to round-off."""
-    case = parse_case(BLOB.format(scheme=scheme), overrides=MOMENTUM_CASES[scheme])
+    scheme, overrides = MOMENTUM_CASES[label]
+    case = parse_case(BLOB.format(scheme=scheme), overrides=overrides)
     sim = Simulation.from_case(case, out_dir=tmp_path)
     s = sim.state
     fluid = s.kind == FLUID

@@ -6,6 +6,7 @@ p_b is the constant background pressure of closed flows (0 with a free surface).
 `tait_stiffness` is the only place where B is computed.
 """
 import numba as nb
+import numpy as np
 
 from ..jit import term as jit
 
@@ -56,5 +57,13 @@ def tait_elastic_energy(rho, rho0, b, gamma, p_b):
 
 
 def hydrostatic_density(depth, rho0, b, gamma, g):
-    """rho = rho0 (1 + rho0 g depth / B)^(1/gamma) at `depth` below a free surface."""
-    return rho0 * (1.0 + rho0 * g * depth / b) ** (1.0 / gamma)
+    """The density at `depth` below a free surface of a Tait fluid in equilibrium, dp/dy = -rho g:
+
+    rho = rho0 (1 + (gamma - 1)/gamma rho0 g depth / B)^(1/(gamma - 1))   (rho0 exp(rho0 g depth/B) for gamma = 1).
+
+    (The simpler rho0 (1 + rho0 g depth / B)^(1/gamma) makes p linear in depth, which balances
+    rho0 g rather than rho g: g H / (2 c0^2) of rho0 g H too little pressure at the bottom, 0.5 %
+    in the 1 m hydrostatic tank at c0 = 31 m/s, enough to start it settling.)"""
+    if gamma == 1.0:
+        return rho0 * np.exp(rho0 * g * depth / b)
+    return rho0 * (1.0 + (gamma - 1.0) / gamma * rho0 * g * depth / b) ** (1.0 / (gamma - 1.0))
