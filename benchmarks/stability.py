@@ -1,6 +1,6 @@
 """Numerical stress tests: the stable CFL range, long runs and hard impacts.
 
-    python benchmarks/stability.py cfl [--cfl 0.3,0.4,...] [--schemes ...]
+    python benchmarks/stability.py cfl [--cfl 0.3,0.4,...] [--schemes ...] [--set KEY=VALUE ...]
     python benchmarks/stability.py long        # hydrostatic tank 20 s, splash 10 s
     python benchmarks/stability.py impacts     # fast droplets, strong cohesion, high Mach, disorder
 
@@ -52,9 +52,11 @@ def energy_growth(path, case):
     return float((totals.max() - totals[0]) / scale) if scale else math.nan
 
 
-def cfl_sweep(cfls, schemes, out):
+def cfl_sweep(cfls, schemes, out, settings=()):
+    """Every (case, scheme, CFL); `settings` are case overrides added to every run (a variant)."""
     rows = []
     for name, label, metric, extra in CFL_CASES:
+        extra = list(extra) + list(settings)
         vcase = CASES[name]
         res = next(r for r in vcase.resolutions if r[0] == label)
         for scheme in schemes:
@@ -72,6 +74,7 @@ def cfl_sweep(cfls, schemes, out):
                     growth = energy_growth(path, case)
                 stable = ok and growth < 0.005
                 rows.append({"case": name, "resolution": label, "scheme": scheme, "cfl": cfl,
+                             "settings": list(settings),
                              "status": r["status"], "steps": r["steps"], "wall_s": r["wall_s"],
                              "energy_growth": growth, "stable": stable,
                              "metric": metric, "value": r["metrics"].get(metric, math.nan)})
@@ -187,6 +190,8 @@ def main():
     ap.add_argument("what", choices=["cfl", "long", "impacts"])
     ap.add_argument("--cfl", default="0.3,0.4,0.5,0.6,0.8,1.0")
     ap.add_argument("--schemes", default=",".join(SCHEMES))
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="cfl: a case override for every run (repeatable), e.g. --set tank.free_slip=true")
     ap.add_argument("--json", default=None, help="default benchmarks/results/stability_<what>.json")
     a = ap.parse_args()
     a.json = a.json or str(ROOT / f"benchmarks/results/stability_{a.what}.json")
@@ -212,8 +217,10 @@ def main():
         return
     cfls = [float(c) for c in a.cfl.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp))
+        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp), a.set)
     print()
+    if a.set:
+        print("settings: " + ", ".join(a.set))
     print("| case | scheme | largest stable CFL | " + " | ".join(f"CFL {c:g}" for c in cfls) + " |")
     print("|---|---|---|" + "---|" * len(cfls))
     for name, label, metric, _ in CFL_CASES:

@@ -314,7 +314,7 @@ class Tank:
     repulsive_strength: float
     periodic: tuple[bool, bool] = (False, False)
     #: dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i
-    free_slip: bool = False
+    free_slip: bool = True
     #: what a fluid particle leaving the domain does: stop the run or be removed
     outflow: Outflow = Outflow.STOP
 
@@ -419,7 +419,7 @@ class Physics:
     #: delta-SPH density diffusion coefficient delta (0: off), hydrostatic part removed
     density_diffusion: float = 0.0
     #: the pressure force along B_ij grad W_ij, B_i the inverse of the kernel's moment matrix
-    kernel_correction: bool = False
+    kernel_correction: bool = True
 
 
 @dataclass(frozen=True)

@@ -42,7 +42,9 @@ from .physics.surface_tension import (
     CSF_NORMAL_THRESHOLD, csf_curvature, pair_surface_force, pair_surface_potential,
 )
 from .physics.viscosity import monaghan_viscosity, morris_viscosity_factor
-from .physics.walls import lennard_jones_wall, mirror_velocity, slip_mirror_velocity, wall_pressure, wall_side
+from .physics.walls import (
+    geometric_volume, lennard_jones_wall, mirror_velocity, slip_mirror_velocity, wall_pressure, wall_side,
+)
 from .physics.xsph import xsph_weight
 from .vec import add, add_into, axpy, dot, load, norm2, scale, store, sub, take, zeros
 
@@ -177,6 +179,7 @@ def geometry_passes(dim, periodic, cache=True):
 
     # ---------------------------------------------------------------- colour gradient and div r
 
+
     @jit
     def zero_moments(i, S, prm, out):
         colour = out[0]
@@ -194,9 +197,10 @@ def geometry_passes(dim, periodic, cache=True):
     def moments_pair(i, j, d, r2, S, prm, mine, acc):
         """g_i += V_j grad_i W_ij; M_i -= V_j x_ij (x) grad_i W_ij, div r_i = trace M_i (over
         fluid and dummy walls)."""
-        if S.kind[j] == REPULSIVE_WALL:
+        k_j = S.kind[j]
+        if k_j == REPULSIVE_WALL:
             return acc
-        f = S.m[j] / S.rho[j] * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
+        f = geometric_volume(S.m[j], S.rho[j], k_j, prm.rho0) * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
         return axpy(acc[0], f, d), acc[1] - f * r2, outer_axpy(acc[2], -f, d)
 
     @jit
@@ -309,17 +313,23 @@ def make_passes(features, cache=True):
             else:
                 p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
             v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
-        vol_j = m_j / rho_j
-        s_rho += vol_j * dot(sub(v_i, v_star), grad)
+        vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile
+        # the gradient of the pair's pressure and continuity terms: B_ij grad_i W_ij with the
+        # kernel correction (physics.correction), the same in both, so that the pressure force's
+        # work is still the elastic energy continuity stores
+        grad_c = grad
+        if KERNEL_CORRECTION:
+            if k_j == FLUID:
+                grad_c = mean_matvec(b_i, load_matrix(S.colour, j, DIM + 1, DIM), grad)
+            else:
+                grad_c = matvec(b_i, grad)
+        s_rho += vol_j * dot(sub(v_i, v_star), grad_c)
         if USE_DIFFUSION and k_j == FLUID:  # delta-SPH, folded into s_rho (drho = 2 rho_i s_rho)
             rho_h = hydrostatic_density_difference(rho_bar, c_i, c_j, gravity(prm, DIM), d)
             s_rho += (0.5 * prm.diffusion * inv_rho_i) * density_diffusion_pair(rho_i, rho_j, rho_h, vol_j, fw)
         fp = -2.0 * vol_j * p_star * inv_rho_i
-        if KERNEL_CORRECTION:  # the pressure force along B_ij grad_i W_ij (physics.correction)
-            if k_j == FLUID:
-                a = axpy(a, fp, mean_matvec(b_i, load_matrix(S.colour, j, DIM + 1, DIM), grad))
-            else:
-                a = axpy(a, fp, matvec(b_i, grad))
+        if KERNEL_CORRECTION:
+            a = axpy(a, fp, grad_c)
             fp = 0.0
         if USE_AV:
             fp -= m_j * monaghan_viscosity(dot(sub(v_i, v_j), d), r2, prm.h, 0.5 * (c_i + c_j), rho_bar,
@@ -334,7 +344,7 @@ def make_passes(features, cache=True):
                 xs = axpy(xs, xsph_weight(m_j, rho_bar, w), sub(v_j, v_i))
             if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
                 near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
-                s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
+                s_t = axpy(s_t, geometric_volume(m_j, rho_j, k_j, prm.rho0) * shifting_pair_weight(w, prm.w_dx), grad)
         return s_rho, a, f, xs, near, s_t
 
     @jit
@@ -356,13 +366,14 @@ def make_passes(features, cache=True):
         xsph = out[2]
         s_rho, a, f, xs, near, s_t = sums
         m_i = S.m[i]
-        drho[i] = 2.0 * own[1] * s_rho
+        drho_i = 2.0 * own[1] * s_rho
         store(accel, i, add(add(a, gravity(prm, DIM)), scale(1.0 / m_i, f)))
         u = scale(prm.xsph, xs)  # position correction velocity: XSPH and the shifting drift
         if USE_SHIFT:
             surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
             u = add(u, shifting_velocity(surface, near, load(S.colour, i, DIM), s_t, prm.shift_strength,
                                          prm.shift_cap))
+        drho[i] = drho_i
         store(xsph, i, u)
 
     if USE_PAIR_ST:

@@ -148,10 +148,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("periodic", "flags", (False, False),
             "periodic in x and/or y: no wall across that axis, minimum-image neighbours (the period must "
             "hold at least 2.5 kernel supports)"),
-        Key("free_slip", "boolean", False,
-            "dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i; "
-            "in the Martin & Moyce dam break this removes the drag that held the column at the wall "
-            "(see docs/validation.md)"),
+        Key("free_slip", "boolean", True,
+            "dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i (no slip); "
+            "with no slip the limited Riemann solver dragged the Martin & Moyce column at the wall and the "
+            "dam break failed at a/dx = 80 (see docs/validation.md). Laminar viscosity keeps the no-slip image"),
         Key("outflow", "choice", Outflow.STOP,
             "a fluid particle that leaves the domain (over a side wall's top, or out of the grid, which "
             "reaches twice the tank's height): `stop` ends the run with a message naming it; `remove` takes "
@@ -238,7 +238,7 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "`-A h U sum_j [1 + 0.2 (W_ij/W(dx))^4] V_j grad_i W_ij` (U the reference speed; delta-plus SPH, "
             "Sun et al. 2017, corresponds to A = 4); near a free surface only along it, and not at all at it",
             Range(0, 50)),
-        Key("kernel_correction", "boolean", False,
+        Key("kernel_correction", "boolean", True,
             "the pressure force along `(B_i + B_j)/2 grad_i W_ij`, B_i the inverse of the kernel's moment matrix "
             "`-sum_j V_j x_ij (x) grad_i W_ij`, blended to the identity towards a free surface; exact for a "
             "linear pressure (a pool at rest) on any lattice (Bonet & Lok 1999)"),

@@ -45,6 +45,14 @@ SCHEMES = {
     "riemann": ["physics.scheme=riemann"],
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }
+# what the free-surface options cost and buy, on top of the default limited scheme (free-slip
+# walls and the kernel correction): the default before them, and shifting with density diffusion
+FREE_SURFACE_VARIANTS = {
+    "limited, no slip, uncorrected": ["physics.scheme=riemann-limited", "tank.free_slip=false",
+                                      "physics.kernel_correction=false"],
+    "limited + shifting + diffusion": ["physics.scheme=riemann-limited", "physics.shifting=4",
+                                       "physics.density_diffusion=0.1"],
+}
 
 
 def frames(path):
@@ -307,6 +315,7 @@ class ValidationCase:
     resolutions: list  # (label, nearest spacing dx, overrides)
     schemes: dict = field(default_factory=lambda: dict(SCHEMES))
     description: str = ""
+    extra: tuple = ()  # further metrics shown in the table
 
 
 def _res(spacings):
@@ -316,11 +325,15 @@ def _res(spacings):
 
 CASES = {
     "hydrostatic": ValidationCase(
-        "hydrostatic", "validation/hydrostatic.toml", hydrostatic_metrics, "pressure_error_mean", 0.01,
-        _res([0.04, 0.02, 0.01]), description="interior |p - rho0 g (H-y)| / (rho0 g H), mean"),
+        "hydrostatic", "validation/hydrostatic.toml", hydrostatic_metrics, "pressure_error_mean", 0.005,
+        _res([0.04, 0.02, 0.01]), schemes={**SCHEMES, **FREE_SURFACE_VARIANTS},
+        description="interior |p - rho0 g (H-y)| / (rho0 g H), mean",
+        extra=("pressure_noise", "pressure_error_mean_tait", "max_speed_end")),
     "dam_break": ValidationCase(
-        "dam_break", "validation/dam_break.toml", dam_break_metrics, "front_rms_relative", 0.05,
-        _res([0.0125, 0.00625, 0.003125]), description="RMS of x/a against Martin & Moyce up to T = 3, / data range"),
+        "dam_break", "validation/dam_break.toml", dam_break_metrics, "front_rms_relative", 0.04,
+        _res([0.0125, 0.00625, 0.003125]), schemes={**SCHEMES, **FREE_SURFACE_VARIANTS},
+        description="RMS of x/a against Martin & Moyce up to T = 3, / data range",
+        extra=("front_best_delay_T", "front_rms_relative_delayed", "height_rms", "min_gap_over_dx")),
     "taylor_green": ValidationCase(
         "taylor_green", "validation/taylor_green.toml", taylor_green_metrics, "decay_error_t2", 0.05,
         _res([0.04, 0.02, 0.01]),
@@ -383,12 +396,15 @@ def convergence_order(records):
 
 
 def markdown_table(vcase, records):
+    extra = list(vcase.extra)
     lines = [f"### {vcase.name}: {vcase.description}", "",
-             f"| scheme | resolution | particles | steps | wall (s) | {vcase.primary} | status |",
-             "|---|---|---|---|---|---|---|"]
+             f"| scheme | resolution | particles | steps | wall (s) | {vcase.primary} | " +
+             "".join(f"{k} | " for k in extra) + "status |",
+             "|---|---|---|---|---|---|" + "---|" * len(extra) + "---|"]
     for r in records:
+        cells = "".join(f"{r['metrics'][k]:.4g} | " if k in r["metrics"] else " | " for k in extra)
         lines.append(f"| {r['scheme']} | {r['resolution']} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.1f} | "
-                     f"{r['error']:.4g} | {r['status'].split(':')[0]} |")
+                     f"{r['error']:.4g} | {cells}{r['status'].split(':')[0]} |")
     orders = {s: convergence_order([r for r in records if r["scheme"] == s]) for s in vcase.schemes}
     lines += ["", "Observed convergence order (slope of log error against log dx): " +
               ", ".join(f"{s} {o:.2f}" for s, o in orders.items()) + "."]

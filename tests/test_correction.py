@@ -36,7 +36,7 @@ def test_support_weight_blends_from_the_surface_to_the_interior():
     assert 0.0 < C.support_weight(0.85 * 2, 2) < 1.0
 
 
-def _rest_accelerations(tmp_path, *overrides):
+def _rest_accelerations(tmp_path, *overrides, walls=False):
     case = case_from("validation/hydrostatic", "lattice.spacing=0.04", *overrides)
     sim = Simulation.from_case(case, out_dir=tmp_path)
     sim.initialise()  # a fresh run: sorts, then evaluates the rates of the initial state
@@ -45,6 +45,8 @@ def _rest_accelerations(tmp_path, *overrides):
     x, y = s.x[f, 0], s.x[f, 1]
     # beyond the reach of the walls and the surface, whose one-sided sums the correction blends out
     interior = (y > 3 * case.h) & (y < 1.0 - 3 * case.h) & (x > 3 * case.h) & (x < case.tank.width - 3 * case.h)
+    if walls:  # everything out of the surface's reach, the rows at the floor and walls included
+        interior = y < 1.0 - 3 * case.h
     return s.acc[f][interior], s.work.colour[f][interior]
 
 
@@ -52,11 +54,15 @@ def test_a_pool_at_rest_is_in_equilibrium_with_the_correction(tmp_path):
     """On the square lattice at h = 1.3 dx the kernel's moment matrix is 0.974 I, so without
     the correction the interior of a pool at its hydrostatic density accelerates downwards at
     2.6 % of g (measured 0.256 m/s^2; the pool then settles by compressing). With it the
-    interior is in equilibrium to round-off, and B_i is the inverse of 0.974 I there."""
-    acc, _ = _rest_accelerations(tmp_path / "plain")
+    interior is in equilibrium to round-off, and B_i is the inverse of 0.974 I there. Down to
+    the floor and beside the walls too: the walls enter with their tile areas (with m_w / rho_w
+    the floor row fell at 0.23 g)."""
+    acc, _ = _rest_accelerations(tmp_path / "plain", "physics.kernel_correction=false")
     assert 0.2 < -np.mean(acc[:, 1]) < 0.3
     acc, colour = _rest_accelerations(tmp_path / "corrected", "physics.kernel_correction=true")
     assert np.max(np.abs(acc)) < 1e-6 * 9.81
+    near_walls, _ = _rest_accelerations(tmp_path / "walls", "physics.kernel_correction=true", walls=True)
+    assert np.max(np.abs(near_walls)) < 3e-4 * 9.81  # measured 1.1e-3 m/s^2 in the floor row
     b = colour[:, 3:7]
     assert np.allclose(b[:, [1, 2]], 0.0, atol=1e-10)
     assert np.allclose(b[:, [0, 3]], 1 / 0.97392, rtol=2e-4)

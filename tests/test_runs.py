@@ -175,12 +175,13 @@ def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path, slip):
     assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
 
 
-@pytest.mark.parametrize("c0, checkpointed", [(1.5, False), (5.0, True)])
+@pytest.mark.parametrize("c0, checkpointed", [(1.5, False), (3.0, True)])
 def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path, c0, checkpointed):
     """A far too low sound speed: at c0 = 1.5 m/s the hydrostatic pool is already beyond the
-    density bound at the first step, before any checkpoint; at c0 = 5 m/s the pool sloshes
-    through the floor after its checkpoints at 0.1 and 0.2 s (measured: t = 0.2026 s). The
-    message names the last good checkpoint exactly when one was written, and it loads."""
+    density bound at the first step, before any checkpoint; at c0 = 3 m/s the floor row is
+    crushed past 1.5 rho0 after the checkpoints at 0.1 ... 0.5 s (measured: t = 0.583 s; with
+    free-slip walls and the kernel correction, c0 = 5 m/s no longer fails). The message names
+    the last good checkpoint exactly when one was written, and it loads."""
     case = case_from("splash", *COARSE_SPLASH, f"physics.c0={c0}", "output.checkpoint_interval=0.1",
                      "output.times=[]")
     sim = Simulation.from_case(case, out_dir=tmp_path)

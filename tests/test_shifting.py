@@ -123,8 +123,10 @@ def test_shifting_with_a_free_surface_moves_nobody_across_it(tmp_path):
     cap = sim.prm.shift_cap
     top = s.x[fluid, 1] > 0.3 - 2 * sim.case.h  # every row the surface's kernel support reaches
     assert top.sum() >= 40 and np.max(np.abs(u[top, 1])) < 1e-4 * cap  # 5e-5 at the corners
-    # elsewhere only the hydrostatic compression (0.9 % at the floor) leaves a trace
-    assert np.max(np.abs(u[:, 1])) < 0.03 * cap
+    # and nobody is drawn into a wall: the walls count with their tile areas (walls.geometric_volume),
+    # not m_w / rho_w, which under 0.3 m of water made the floor look 0.3 % emptier and drew the
+    # bottom row down at 0.9 % of the cap
+    assert np.max(np.abs(u)) < 1e-8 * cap  # 2e-9 at the corners under the surface
     # the shift is there: dropping the projection (a huge gradient threshold) lifts the top rows
     from sphnb.physics import shifting as sh
 

@@ -17,19 +17,24 @@ def coarse(name, scheme, tmp_path):
 
 
 def test_hydrostatic_tank_coarse(tmp_path):
-    """dx = 0.04 m, t = 1.5 s: measured mean interior error 1.07 %, max 2.9 % of rho0 g H."""
+    """dx = 0.04 m, t = 1.5 s: measured mean interior error 0.26 %, noise (standard deviation)
+    0.43 %, max 3.9 % of rho0 g H (without the kernel correction 0.9 to 1.0 %, noise 0.8 %)."""
     m = coarse("hydrostatic", "riemann-limited", tmp_path)
-    assert m["pressure_error_mean"] < 0.013
-    assert m["pressure_error_max"] < 0.04
+    assert m["pressure_error_mean"] < 0.004
+    assert m["pressure_noise"] < 0.006
+    assert m["pressure_error_max"] < 0.05
     assert m["penetrations"] == 0
 
 
 def test_dam_break_front_against_martin_moyce_coarse(tmp_path):
-    """a/dx = 20: measured front RMS 3.4 % of the data range, column height RMS 0.063."""
+    """a/dx = 20 with free-slip walls: the front runs ahead of the experiment (RMS 10.4 % of the
+    data range, bias +0.25 a), and delayed by T = 0.22 (25 ms, the gate) it fits the data to 1.3 %;
+    the residual column height RMS is 0.023 (0.063 with the old no-slip walls)."""
     m = coarse("dam_break", "riemann-limited", tmp_path)
-    assert m["front_rms_relative"] < 0.045
-    assert m["height_rms"] < 0.08
-    assert m["front_mean_bias"] > -0.05  # SPH fronts run at or ahead of the experiment
+    assert m["front_rms_relative_delayed"] < 0.02
+    assert 0.1 < m["front_best_delay_T"] < 0.35
+    assert m["height_rms"] < 0.035
+    assert m["front_mean_bias"] > 0.1  # a frictionless, instantly released column leads
 
 
 def test_splash_checks_coarse(tmp_path):

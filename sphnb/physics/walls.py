@@ -14,6 +14,7 @@ Lennard-Jones-type force per unit mass D ((r0/r)^12 - (r0/r)^4) x_ij / r^2.
 """
 import numba as nb
 
+from ..options import FLUID
 from ..vec import axpy, dot, scale
 
 from ..jit import term as jit
@@ -54,6 +55,16 @@ def slip_mirror_velocity(v_i, n_w):
     the approaching ones only, and the wall layer drags (in the dam break the particles next
     to the side wall fell at 0.18 m/s where the column beside them fell at 0.93 m/s)."""
     return axpy(v_i, -2.0 * dot(v_i, n_w), n_w)
+
+
+@jit
+def geometric_volume(m_j, rho_j, k_j, rho0):
+    """The space particle j fills, for the sums that measure how full a support is (the colour
+    gradient, div r, the moment matrix, the shifting gradient): V_j = m_j / rho_j for fluid, the
+    tile area m_w / rho0 for a dummy wall particle. A wall particle takes its density from the
+    fluid's pressure; with m_w / rho_w the floor under a still 1 m pool looked 0.5 % emptier than
+    the fluid, and shifting drew the bottom row into it at 0.08 m/s."""
+    return m_j / rho_j if k_j == FLUID else m_j / rho0
 
 
 @jit

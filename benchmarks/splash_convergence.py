@@ -1,0 +1,145 @@
+"""The paper's splash (configs/splash.toml) to 3.5 s at three lattice spacings, h scaled with it.
+
+    python benchmarks/splash_convergence.py [--spacings 0.028,0.02,0.014] [--out runs/splash_convergence]
+                                            [--set KEY=VALUE ...]
+
+For each spacing (the staggered lattice's spacing; h = 1.84 x the nearest-neighbour distance,
+as in the paper) it runs the whole case with a frame every 0.01 s and reports, from the
+`impact` gauge (the free-surface height on the droplet's axis):
+- the crater depth below the undisturbed level against time, its deepest point and when;
+- the early crater speed (the droplet's lowest particle, 0.01 to 0.08 s after contact)
+  against U/2, U the impact speed (Berberovic et al. 2009 measured about U/2 for a drop
+  falling into a deep pool of the same liquid);
+- the central jet: the highest the surface on the axis rises after the crater, and when;
+- the RMS difference of the crater-depth curves of successive resolutions;
+- the smallest distance between two fluid particles over every frame, the largest drift of
+  the fluid area, the steps and the wall time.
+It prints a table and writes JSON (and the per-frame curves) to OUT/splash_convergence.json.
+"""
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sphnb import references as ref  # noqa: E402
+from sphnb.case import load_case  # noqa: E402
+from sphnb.diagnostics import nearest_distance  # noqa: E402
+from sphnb.options import FLUID  # noqa: E402
+from sphnb.output import list_frames, read_frame  # noqa: E402
+from sphnb.solver import Simulation  # noqa: E402
+
+
+def overrides_for(spacing, settings):
+    nearest = spacing / math.sqrt(2.0)  # the staggered lattice
+    return [f"lattice.spacing={spacing}", f"smoothing.h={1.84 * nearest:.9g}", "output.interval=0.01",
+            "output.checkpoint_interval=0.5"] + list(settings)
+
+
+def analyse(path, case):
+    pool_top = case.fluids[0].upper[1]
+    drop = case.droplets[0]
+    g = case.gravity_magnitude
+    fall = drop.centre[1] - drop.radius - pool_top
+    t_contact = ref.splash_contact_time(fall, g)
+    impact = math.sqrt(2.0 * g * fall)
+    ts, depth, gap, pen_t, pen_y = [], [], math.inf, [], []
+    first = None
+    areas = []
+    for name, t, _ in list_frames(path):
+        f = read_frame(path, name)
+        fluid = f["kind"] == FLUID
+        if first is None:
+            first = f
+            in_drop = fluid & (f["x"][:, 1] > pool_top + 0.5 * case.nearest_spacing)
+            drop_ids = set(f["id"][in_drop].tolist())
+        gap = min(gap, nearest_distance(f["x"][fluid]))
+        areas.append(f["attrs"]["fluid_area"])
+        ts.append(t)
+        depth.append(pool_top - f["attrs"]["gauge.impact.height"])
+        if t_contact + 0.01 <= t <= t_contact + 0.08:
+            mine = np.isin(f["id"], list(drop_ids))
+            pen_t.append(t)
+            pen_y.append(float(np.min(f["x"][mine, 1])))
+    ts, depth = np.asarray(ts), np.asarray(depth)
+    after = ts > t_contact
+    k = int(np.nanargmax(np.where(after, depth, -np.inf)))
+    later = ts > ts[k]
+    jet = np.where(later, -depth, -np.inf)  # height of the surface on the axis above the level
+    j = int(np.nanargmax(jet)) if np.any(later) else k
+    speed = -float(np.polyfit(pen_t, pen_y, 1)[0]) if len(pen_t) >= 3 else math.nan
+    areas = np.asarray(areas)
+    return {"t_contact": t_contact, "impact_speed": impact,
+            "crater_depth_max": float(depth[k]), "crater_time": float(ts[k] - t_contact),
+            "crater_speed_over_half_impact": speed / (0.5 * impact),
+            "jet_height": float(jet[j]), "jet_time": float(ts[j] - t_contact),
+            "min_gap_over_dx": gap / case.nearest_spacing,
+            "area_drift_max": float(np.max(np.abs(areas / areas[0] - 1.0))),
+            "t": ts.tolist(), "crater_depth": depth.tolist()}
+
+
+def rms_between(a, b, t_from):
+    """RMS difference of two crater-depth curves on the frames both have after t_from."""
+    ta, da = np.asarray(a["t"]), np.asarray(a["crater_depth"])
+    tb, db = np.asarray(b["t"]), np.asarray(b["crater_depth"])
+    sel = (ta > t_from) & np.isfinite(da)
+    common = np.interp(ta[sel], tb, db)
+    ok = np.isfinite(common)
+    return float(np.sqrt(np.mean((da[sel][ok] - common[ok]) ** 2)))
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--spacings", default="0.028,0.02,0.014")
+    ap.add_argument("--out", default="runs/splash_convergence")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case override for every run")
+    a = ap.parse_args()
+    out = Path(a.out)
+    rows = []
+    for s in [float(v) for v in a.spacings.split(",")]:
+        case = load_case(ROOT / "configs" / "splash.toml", overrides=overrides_for(s, a.set))
+        warm = Simulation.from_case(case, out_dir=out / f"warm-{s:g}")
+        warm.run(t_end=1e-9, overwrite=True)  # compile (or load) first: the wall time is the run's
+        sim = Simulation.from_case(case, out_dir=out / f"dx={s:g}")
+        t0 = time.perf_counter()
+        status = "ok"
+        try:
+            sim.run(overwrite=True)
+        except Exception as err:  # a failed resolution is a result
+            status = f"failed: {err}"
+        wall = time.perf_counter() - t0
+        row = {"spacing": s, "n_particles": sim.state.n, "steps": sim.state.step, "wall_s": wall, "status": status,
+               "run": str(sim.run_path)}
+        if status == "ok":
+            row.update(analyse(sim.run_path, case))
+        rows.append(row)
+        print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
+    ok = [r for r in rows if r["status"] == "ok"]
+    for coarse, fine in zip(ok, ok[1:]):
+        fine["crater_rms_to_previous"] = rms_between(fine, coarse, fine["t_contact"])
+    print()
+    print("| spacing (m) | particles | steps | wall (s) | deepest crater (m) | at t - t_contact (s) | crater speed / (U/2) "
+          "| jet above level (m) | at (s) | crater curve RMS to the coarser (m) | min gap / dx | area drift |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if r["status"] != "ok":
+            print(f"| {r['spacing']:g} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['status'][:80]} |")
+            continue
+        prev = r.get("crater_rms_to_previous")
+        print(f"| {r['spacing']:g} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['crater_depth_max']:.3f} | "
+              f"{r['crater_time']:.3f} | {r['crater_speed_over_half_impact']:.3f} | {r['jet_height']:.3f} | "
+              f"{r['jet_time']:.3f} | {'' if prev is None else f'{prev:.4f}'} | {r['min_gap_over_dx']:.3f} | "
+              f"{100 * r['area_drift_max']:.3f} % |")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "splash_convergence.json").write_text(json.dumps(rows, indent=1, default=float))
+    print(f"JSON: {out / 'splash_convergence.json'}")
+
+
+if __name__ == "__main__":
+    main()
