@@ -72,13 +72,14 @@ def analyse(path, case):
     k = int(np.nanargmax(np.where(after, depth, -np.inf)))
     later = ts > ts[k]
     jet = np.where(later, -depth, -np.inf)  # height of the surface on the axis above the level
-    j = int(np.nanargmax(jet)) if np.any(later) else k
+    j = int(np.nanargmax(jet)) if np.any(np.isfinite(jet) & later) else None
     speed = -float(np.polyfit(pen_t, pen_y, 1)[0]) if len(pen_t) >= 3 else math.nan
     areas = np.asarray(areas)
     return {"t_contact": t_contact, "impact_speed": impact,
             "crater_depth_max": float(depth[k]), "crater_time": float(ts[k] - t_contact),
             "crater_speed_over_half_impact": speed / (0.5 * impact),
-            "jet_height": float(jet[j]), "jet_time": float(ts[j] - t_contact),
+            "jet_height": math.nan if j is None else float(jet[j]),
+            "jet_time": math.nan if j is None else float(ts[j] - t_contact),
             "min_gap_over_dx": gap / case.nearest_spacing,
             "area_drift_max": float(np.max(np.abs(areas / areas[0] - 1.0))),
             "t": ts.tolist(), "crater_depth": depth.tolist()}

@@ -1,0 +1,71 @@
+"""What each free-surface option costs per step: whole steps of one case with the option on and off.
+
+    python benchmarks/option_cost.py [--case configs/splash.toml] [--rounds 8] [--steps 40] [--warm 0.45]
+
+Every variant is warmed to the same simulated time, then the variants take turns advancing
+`--steps` steps, `--rounds` times over, so that a slow spell of the shared machine lands on all
+of them; the table gives each variant's best and median milliseconds per step and the ratio of
+its best to the first row's. Writes JSON (default benchmarks/results/option_cost.json).
+"""
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sphnb.case import load_case  # noqa: E402
+from sphnb.solver import Simulation  # noqa: E402
+
+VARIANTS = [
+    ("defaults (free slip, kernel correction)", []),
+    ("no kernel correction", ["physics.kernel_correction=false"]),
+    ("no-slip walls", ["tank.free_slip=false"]),
+    ("neither (the earlier default)", ["physics.kernel_correction=false", "tank.free_slip=false"]),
+    ("+ density diffusion 0.1", ["physics.density_diffusion=0.1"]),
+    ("+ shifting 4", ["physics.shifting=4"]),
+]
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
+    ap.add_argument("--rounds", type=int, default=8)
+    ap.add_argument("--steps", type=int, default=40)
+    ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
+    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/option_cost.json"))
+    a = ap.parse_args()
+    tmp = tempfile.TemporaryDirectory()
+    sims = []
+    for k, (label, overrides) in enumerate(VARIANTS):
+        sim = Simulation.from_case(load_case(a.case, overrides=overrides), out_dir=Path(tmp.name) / str(k))
+        sim.initialise()
+        sim.advance(a.warm, 10 ** 7)
+        sims.append((label, sim))
+    times = {label: [] for label, _ in sims}
+    for _ in range(a.rounds):
+        for label, sim in sims:
+            t0 = time.perf_counter()
+            sim.advance(1e9, a.steps)
+            times[label].append(1e3 * (time.perf_counter() - t0) / a.steps)
+    base = min(times[VARIANTS[0][0]])
+    rows = []
+    print(f"{Path(a.case).name}, {sims[0][1].state.n} particles, {a.rounds} rounds of {a.steps} steps")
+    print("| variant | best ms/step | median ms/step | best / defaults |")
+    print("|---|---|---|---|")
+    for label, _ in sims:
+        best, med = min(times[label]), float(np.median(times[label]))
+        rows.append({"variant": label, "best_ms": best, "median_ms": med, "ratio": best / base, "all_ms": times[label]})
+        print(f"| {label} | {best:.2f} | {med:.2f} | {best / base:.3f} |")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps({"case": a.case, "rounds": a.rounds, "steps": a.steps, "rows": rows}, indent=1))
+    print(f"JSON: {a.json}")
+
+
+if __name__ == "__main__":
+    main()
