@@ -34,7 +34,7 @@ REACHED_STOP, STEP_LIMIT = 0, 1
 FAIL_NAN, FAIL_DOMAIN, FAIL_DENSITY_LOW, FAIL_DENSITY_HIGH, FAIL_WALL, FAIL_DT = 10, 11, 12, 13, 14, 15
 FAILURES = {
     FAIL_NAN: "NaN or infinite value",
-    FAIL_DOMAIN: "particle left the domain (over a side wall, or above twice the tank height)",
+    FAIL_DOMAIN: "particle left the domain (over a side wall's top, or above twice the tank height)",
     FAIL_DENSITY_LOW: "density below the sane bound",
     FAIL_DENSITY_HIGH: "density above the sane bound",
     FAIL_WALL: "fluid particle through a wall (beside or below the tank, under the top of its walls)",
@@ -245,10 +245,13 @@ def make_stepper(dim, periodic, cache=True):
                 rec.value = rho_i
                 return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * prm.rho0 else FAIL_DENSITY_HIGH), 0.0
             through = xi[VERTICAL] < lo[VERTICAL]
-            if xi[VERTICAL] < ctl.top:  # beside the tank, under the top of its side walls
-                for a in range(VERTICAL):
-                    through = through or xi[a] < lo[a] or xi[a] > hi[a]
-            if through:
+            beside = False  # beyond a side wall's line
+            for a in range(VERTICAL):
+                beside = beside or xi[a] < lo[a] or xi[a] > hi[a]
+            if beside and xi[VERTICAL] >= ctl.top:  # over a side wall: it has left the tank
+                rec.bad = i
+                return FAIL_DOMAIN, 0.0
+            if through or beside:  # under the top of the side walls: through the floor or a wall
                 rec.bad = i
                 return FAIL_WALL, 0.0
             v_max2 = max(v_max2, norm2(load(P.v, i, DIM)))

@@ -1,0 +1,101 @@
+"""The Martin & Moyce dam break (configs/validation/dam_break.toml) at a/dx = 20, 40, 80 and 160.
+
+    python benchmarks/dam_break_convergence.py [--ratios 20,40,80,160] [--out runs/dam_break_convergence]
+                                               [--set KEY=VALUE ...] [--runs RUN.h5,RUN.h5,...]
+
+Runs the case with the default scheme (or the given overrides) to T = t sqrt(2g/a) = 4 at each
+resolution, or, with --runs, reads run files made earlier (coarsest first). For each it reports
+the front's RMS error against the experiment up to T = 3 relative to the data range, the
+delay of the simulated front that fits the data best and the RMS left after it (the gate:
+the experiment's column was not released instantly), the residual column height, the
+smallest distance between two fluid particles over every frame, and the RMS difference of
+the front to the next coarser resolution (on the experiment's T points up to 3, relative to
+the data range), which must shrink for the front to converge. Prints a table, writes JSON.
+"""
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sphnb import references as ref  # noqa: E402
+from sphnb.case import load_case  # noqa: E402
+from sphnb.output import read_run_attrs  # noqa: E402
+from sphnb.case import parse_case  # noqa: E402
+from sphnb.solver import Simulation  # noqa: E402
+from sphnb.validation import dam_break_metrics  # noqa: E402
+
+A = 0.25  # the column width of the validation case (m)
+
+
+def front_difference(fine, coarse):
+    """RMS of the difference of two fronts x/a on the experiment's T points up to 3, / data range."""
+    sel = ref.MARTIN_MOYCE_FRONT_T <= min(3.0, fine["front_T"][-1], coarse["front_T"][-1])
+    t = ref.MARTIN_MOYCE_FRONT_T[sel]
+    span = float(ref.MARTIN_MOYCE_FRONT_Z[sel].max() - ref.MARTIN_MOYCE_FRONT_Z[sel].min())
+    d = np.interp(t, fine["front_T"], fine["front_Z"]) - np.interp(t, coarse["front_T"], coarse["front_Z"])
+    return float(np.sqrt(np.mean(d * d))) / span
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--ratios", default="20,40,80,160")
+    ap.add_argument("--out", default="runs/dam_break_convergence")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
+    ap.add_argument("--runs", default=None, help="analyse these run files (coarsest first) instead of running")
+    ap.add_argument("--json", default=None, help="default OUT/dam_break_convergence.json")
+    a = ap.parse_args()
+    out = Path(a.out)
+    rows = []
+    if a.runs:
+        for path in a.runs.split(","):
+            case = parse_case(read_run_attrs(path)["case_toml"], source=path)
+            rows.append({"a_over_dx": round(A / case.nearest_spacing), "run": path, "status": "ok", "steps": None,
+                         "wall_s": None, **dam_break_metrics(path, case)})
+    else:
+        for ratio in [int(r) for r in a.ratios.split(",")]:
+            case = load_case(ROOT / "configs/validation/dam_break.toml",
+                             overrides=[f"lattice.spacing={A / ratio:.9g}"] + list(a.set))
+            sim = Simulation.from_case(case, out_dir=out / f"a_dx={ratio}")
+            t0 = time.perf_counter()
+            status = "ok"
+            try:
+                sim.run(overwrite=True)
+            except Exception as err:  # a failed resolution is a result
+                status = f"failed: {err}"
+            row = {"a_over_dx": ratio, "run": str(sim.run_path), "status": status, "steps": sim.state.step,
+                   "wall_s": time.perf_counter() - t0}
+            if status == "ok":
+                row.update(dam_break_metrics(sim.run_path, case))
+            rows.append(row)
+    ok = [r for r in rows if r["status"] == "ok"]
+    for coarse, fine in zip(ok, ok[1:]):
+        fine["front_difference_to_coarser"] = front_difference(fine, coarse)
+    print("| a/dx | front RMS / range | bias (x/a) | best delay (T) | RMS / range after it | column RMS (h/2a) "
+          "| min gap / dx | front difference to the coarser / range | steps | wall (s) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        if r["status"] != "ok":
+            print(f"| {r['a_over_dx']} | {r['status'][:100]} |")
+            continue
+        diff = r.get("front_difference_to_coarser")
+        diff_text = "" if diff is None else f"{100 * diff:.2f} %"
+        steps = "" if r["steps"] is None else str(r["steps"])
+        wall = "" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
+        print(f"| {r['a_over_dx']} | {100 * r['front_rms_relative']:.1f} % | {r['front_mean_bias']:+.3f} | "
+              f"{r['front_best_delay_T']:.3f} | {100 * r['front_rms_relative_delayed']:.2f} % | {r['height_rms']:.4f} | "
+              f"{r['min_gap_over_dx']:.2f} | {diff_text} | {steps} | {wall} |")
+    path = Path(a.json or out / "dam_break_convergence.json")
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(rows, indent=1, default=float))
+    print(f"JSON: {path}")
+
+
+if __name__ == "__main__":
+    main()
