@@ -74,15 +74,19 @@ def at(name, scheme, label, tmp_path):
 
 @pytest.mark.slow
 def test_hydrostatic_target_at_fine_resolution(tmp_path):
-    """dx = 0.01 m: measured mean interior error 0.95 % (limited), 0.50 % (classic); target 1 %."""
-    assert at("hydrostatic", "riemann-limited", "dx=0.01", tmp_path)["pressure_error_mean"] < 0.01
-    assert at("hydrostatic", "classic", "dx=0.01", tmp_path / "c")["pressure_error_mean"] < 0.006
+    """dx = 0.01 m: measured mean interior error 0.25 % (limited), 0.27 % (classic), with the
+    kernel correction; target 0.5 %, and the same for the noise."""
+    m = at("hydrostatic", "riemann-limited", "dx=0.01", tmp_path)
+    assert m["pressure_error_mean"] < 0.005 and m["pressure_noise"] < 0.005
+    assert at("hydrostatic", "classic", "dx=0.01", tmp_path / "c")["pressure_error_mean"] < 0.005
 
 
 @pytest.mark.slow
 def test_dam_break_target_classic(tmp_path):
-    """a/dx = 40, classic: measured front RMS 3.9 % of the data range; target 5 %."""
-    assert at("dam_break", "classic", "dx=0.00625", tmp_path)["front_rms_relative"] < 0.05
+    """a/dx = 40, classic with free-slip walls: the front leads (10.4 % of the data range) and fits
+    the data to 1.4 % after the gate's delay (T = 0.22)."""
+    m = at("dam_break", "classic", "dx=0.00625", tmp_path)
+    assert m["front_rms_relative_delayed"] < 0.02 and m["height_rms"] < 0.025
 
 
 @pytest.mark.slow
@@ -93,10 +97,10 @@ def test_laplace_target_csf(tmp_path):
 
 @pytest.mark.slow
 def test_taylor_green_target_at_100_squared(tmp_path):
-    """100 x 100: measured decay error at t = 2 of 0.04 % (limited) and 3.6 % (classic),
-    L1 error 0.37 % and 2.2 %; target 5 %."""
+    """100 x 100: measured decay error at t = 2 of 0.67 % (limited, kernel correction on; 0.04 %
+    before it) and 3.2 % (classic); the issue's bound for the default is 2 %."""
     m = at("taylor_green", "riemann-limited", "dx=0.01", tmp_path)
-    assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.02
+    assert m["decay_error_t2"] < 0.02 and m["l1_error_t2"] < 0.02
     m = at("taylor_green", "classic", "dx=0.01", tmp_path / "c")
     assert m["decay_error_t2"] < 0.05 and m["l1_error_t2"] < 0.05
 
