@@ -150,7 +150,9 @@ def make_stepper(dim, periodic, cache=True):
 
     @jit
     def left_the_domain(xi, g, ctl):
-        """Outside the grid, or beyond a side wall's outer face above its top (over the wall)."""
+        """Outside the grid, or above a side wall's top and beyond its line (plus the penetration
+        allowance): gone over the wall. (A drop that clears the wall's top comes down on the
+        wall's particles or outside the tank, and cannot come back in.)"""
         if cell_index(xi, g, DIM) < 0:
             return True
         if xi[VERTICAL] >= ctl.top:

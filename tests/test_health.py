@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from sphnb.grid import wrap_into_period
-from sphnb.integrate import FAIL_WALL
+from sphnb.integrate import FAIL_DOMAIN, FAIL_WALL
 from sphnb.options import FLUID
 from sphnb.solver import Simulation
 
@@ -32,7 +32,8 @@ def test_wall_check_allows_what_the_wall_model_allows(tmp_path, wall):
     """Dummy walls: a fluid particle may reach the first dummy layer, half a layer spacing dw
     behind the wall line (the classic dam break was stopped by a particle 6 micrometres past
     x = 0). Repulsive row: a quarter of the nearest spacing behind it. Beyond that, and below
-    the floor, the run stops."""
+    the floor, the run stops; above the walls' top a splash may rise inside the wall lines,
+    and one beyond them has gone over the wall and left the domain."""
     sim = Simulation.from_case(case_from("hydrostatic", "lattice.spacing=0.04", f"tank.wall={wall}"),
                                out_dir=tmp_path)
     sim.initialise()
@@ -44,7 +45,8 @@ def test_wall_check_allows_what_the_wall_model_allows(tmp_path, wall):
     assert health_with(sim, i, (-1.1 * allowed, y)) == FAIL_WALL
     assert health_with(sim, i, (sim.case.tank.width + 1.1 * allowed, y)) == FAIL_WALL
     assert health_with(sim, i, (0.5, -1.1 * allowed)) == FAIL_WALL
-    assert health_with(sim, i, (-1.1 * allowed, sim.case.tank.height + 0.1)) == 0  # over the wall's top
+    assert health_with(sim, i, (0.5 * allowed, sim.case.tank.height + 0.1)) == 0  # above the tank
+    assert health_with(sim, i, (-1.1 * allowed, sim.case.tank.height + 0.1)) == FAIL_DOMAIN  # over the wall
 
 
 @pytest.mark.parametrize("x", [-1e-17, -0.0, 0.0, 1.0, 1.0 - 1e-17, -1e-300, 3.0, -2.5, 1.0 - 2 ** -53])
