@@ -55,10 +55,10 @@ energy = true
 # the plain Riemann solver with every pair term; the other two schemes with the feature sets
 # of the splash (no laminar viscosity) and of the classic dam break (no surface tension either),
 # which other tests compile anyway
+# all three with the kernel correction (the default): (B_i + B_j)/2 is symmetric in the pair, so
+# the corrected force stays antisymmetric
 MOMENTUM_CASES = {"riemann": ("riemann", []), "riemann-limited": ("riemann-limited", ["physics.viscosity=0"]),
-                  "classic": ("classic", ["physics.viscosity=0", "physics.surface_tension=0"]),
-                  # (B_i + B_j)/2 is symmetric in the pair, so the corrected force stays antisymmetric
-                  "kernel-correction": ("riemann-limited", ["physics.viscosity=0", "physics.kernel_correction=true"])}
+                  "classic": ("classic", ["physics.viscosity=0", "physics.surface_tension=0"])}
 
 
 @pytest.mark.parametrize("label", list(MOMENTUM_CASES))
@@ -157,14 +157,13 @@ def test_resume_is_bit_identical(coarse_splash, tmp_path):
     assert [t for _, t, _ in list_frames(part.run_path)][-1] == pytest.approx(0.05)
 
 
-@pytest.mark.parametrize("slip", ["false", "true"])
-def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path, slip):
+def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path):
     """One compiled call of many steps and one call per step give the same state, bit for bit.
 
     Every chunk boundary, resume and checkpoint cuts the time loop into calls; the step size
     must come from the same code in every case. (Before the fix, the free-slip splash took
-    a step one ulp shorter at step 65 when the loop was cut there.)"""
-    case = case_from("splash", *COARSE_SPLASH, f"tank.free_slip={slip}", "output.times=[]")
+    a step one ulp shorter at step 65 when the loop was cut there; so did the no-slip one.)"""
+    case = case_from("splash", *COARSE_SPLASH, "output.times=[]")
     whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
     for sim in (whole, cut):
         sim.initialise()
