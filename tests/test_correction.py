@@ -53,12 +53,11 @@ def _rest_accelerations(tmp_path, *overrides, walls=False):
 def test_a_pool_at_rest_is_in_equilibrium_with_the_correction(tmp_path):
     """On the square lattice at h = 1.3 dx the kernel's moment matrix is 0.974 I, so without
     the correction the interior of a pool at its hydrostatic density accelerates downwards at
-    2.6 % of g (measured 0.256 m/s^2; the pool then settles by compressing). With it the
-    interior is in equilibrium to round-off, and B_i is the inverse of 0.974 I there. Down to
+    2.6 % of g (measured 0.256 m/s^2 with physics.kernel_correction = false; the pool then
+    settles by compressing; the 0.974 is checked through B_i below). With it the interior is in
+    equilibrium to round-off, and B_i is the inverse of 0.974 I there. Down to
     the floor and beside the walls too: the walls enter with their tile areas (with m_w / rho_w
     the floor row fell at 0.23 g)."""
-    acc, _ = _rest_accelerations(tmp_path / "plain", "physics.kernel_correction=false")
-    assert 0.2 < -np.mean(acc[:, 1]) < 0.3
     acc, colour = _rest_accelerations(tmp_path / "corrected", "physics.kernel_correction=true")
     assert np.max(np.abs(acc)) < 1e-6 * 9.81
     near_walls, _ = _rest_accelerations(tmp_path / "walls", "physics.kernel_correction=true", walls=True)
