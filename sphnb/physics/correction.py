@@ -21,6 +21,7 @@ from numba import types
 from numba.extending import overload
 
 from ..jit import JIT_OPTIONS, term as jit
+from ..vec import _literal_dim
 from .shifting import FREE_SURFACE_DIV_R_SHARE
 
 #: div r / dim above which the support counts as full (the matrix is inverted outright):
@@ -41,9 +42,7 @@ def identity(dim):
 
 @overload(identity, prefer_literal=True, jit_options=JIT_OPTIONS)
 def _identity(dim):
-    if not isinstance(dim, types.IntegerLiteral) or dim.literal_value not in (2, 3):
-        raise TypingError(f"identity: the dimension must be the compile-time constant 2 or 3, got {dim}")
-    if dim.literal_value == 2:
+    if _literal_dim(dim, "identity") == 2:
         return lambda dim: (1.0, 0.0, 0.0, 1.0)
     return lambda dim: (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
@@ -174,9 +173,7 @@ def load_matrix(a, i, col, dim):
 
 @overload(load_matrix, prefer_literal=True, jit_options=JIT_OPTIONS)
 def _load_matrix(a, i, col, dim):
-    if not isinstance(dim, types.IntegerLiteral) or dim.literal_value not in (2, 3):
-        raise TypingError(f"load_matrix: the dimension must be the compile-time constant 2 or 3, got {dim}")
-    if dim.literal_value == 2:
+    if _literal_dim(dim, "load_matrix") == 2:
         return lambda a, i, col, dim: (a[i, col], a[i, col + 1], a[i, col + 2], a[i, col + 3])
     return lambda a, i, col, dim: (a[i, col], a[i, col + 1], a[i, col + 2], a[i, col + 3], a[i, col + 4],
                                    a[i, col + 5], a[i, col + 6], a[i, col + 7], a[i, col + 8])
@@ -189,8 +186,6 @@ def zero_matrix(dim):
 
 @overload(zero_matrix, prefer_literal=True, jit_options=JIT_OPTIONS)
 def _zero_matrix(dim):
-    if not isinstance(dim, types.IntegerLiteral) or dim.literal_value not in (2, 3):
-        raise TypingError(f"zero_matrix: the dimension must be the compile-time constant 2 or 3, got {dim}")
-    if dim.literal_value == 2:
+    if _literal_dim(dim, "zero_matrix") == 2:
         return lambda dim: (0.0, 0.0, 0.0, 0.0)
     return lambda dim: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
