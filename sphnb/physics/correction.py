@@ -5,9 +5,10 @@ M_i = -sum_j V_j x_ij (x) grad_i W_ij the estimate of grad f is M_i grad f, and 
 for an infinitely fine kernel. For the Wendland C2 kernel on a square lattice at h = 1.3 dx,
 M = 0.974 I: a pool at rest then feels 2.6 % too little pressure gradient and settles by
 compressing, which put a 1 % offset on the hydrostatic pressure at every resolution. With
-B_i = M_i^-1 (Bonet & Lok 1999; Vila 1999), the pair force uses B_ij grad_i W_ij,
+B_i = M_i^-1 (Bonet & Lok 1999; Vila 1999), the pair force and continuity use B_ij grad_i W_ij,
 B_ij = (B_i + B_j)/2, which is exact for a linear pressure field in the interior and still
-antisymmetric in the pair, so momentum is conserved.
+antisymmetric in the pair, so momentum is conserved; using it in both keeps the pressure
+work equal to the elastic energy continuity stores.
 
 Near a free surface M_i loses rank (the missing half of the support), and its inverse
 would amplify the force that holds the surface at p = 0; there B_i blends back to the
