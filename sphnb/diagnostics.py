@@ -30,9 +30,6 @@ from .physics.eos import tait_elastic_energy
 from .physics.shifting import FREE_SURFACE_DIV_R_SHARE
 from .physics.surface_tension import CSF_FREE_SURFACE_FACTOR
 
-# free-surface flag: div r below this share of the dimension marks a free-surface particle
-# (inside the fluid div r is about the dimension; Lee et al. 2008): 1.5 in 2-D
-
 
 def _fields(particles, work):
     p = particles

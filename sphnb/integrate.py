@@ -149,19 +149,21 @@ def make_stepper(dim, periodic, cache=True):
         return bad, most
 
     @jit
+    def beside_the_tank(xi, ctl):
+        """Beyond a side wall's line plus the penetration allowance, on a horizontal axis."""
+        lo = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)
+        hi = take(ctl.hi_x, ctl.hi_y, ctl.hi_z, DIM)
+        beside = False
+        for a in range(VERTICAL):
+            beside = beside or xi[a] < lo[a] or xi[a] > hi[a]
+        return beside
+
+    @jit
     def left_the_domain(xi, g, ctl):
-        """Outside the grid, or above a side wall's top and beyond its line (plus the penetration
-        allowance): gone over the wall. (A drop that clears the wall's top comes down on the
-        wall's particles or outside the tank, and cannot come back in.)"""
-        if cell_index(xi, g, DIM) < 0:
-            return True
-        if xi[VERTICAL] >= ctl.top:
-            lo = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)
-            hi = take(ctl.hi_x, ctl.hi_y, ctl.hi_z, DIM)
-            for a in range(VERTICAL):
-                if xi[a] < lo[a] or xi[a] > hi[a]:
-                    return True
-        return False
+        """Outside the grid, or above a side wall's top and beside the tank: gone over the wall.
+        (A drop that clears the wall's top comes down on the wall's particles or outside the
+        tank, and cannot come back in.) The health check (`inspect`) uses the same rule."""
+        return cell_index(xi, g, DIM) < 0 or (xi[VERTICAL] >= ctl.top and beside_the_tank(xi, ctl))
 
     @par
     def kick_drift(P, W, prm, g, ctl, dt):
@@ -225,8 +227,7 @@ def make_stepper(dim, periodic, cache=True):
 
         Returns (0 or the first failed check, the step: the acoustic and force limits of
         this state and the constant ones); the offending row goes to report.bad."""
-        lo = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)
-        hi = take(ctl.hi_x, ctl.hi_y, ctl.hi_z, DIM)
+        lo_floor = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)[VERTICAL]  # the floor line minus the allowance
         rec = report[0]
         v_max2 = 0.0
         a_max2 = 0.0
@@ -246,10 +247,8 @@ def make_stepper(dim, periodic, cache=True):
                 rec.bad = i
                 rec.value = rho_i
                 return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * prm.rho0 else FAIL_DENSITY_HIGH), 0.0
-            through = xi[VERTICAL] < lo[VERTICAL]
-            beside = False  # beyond a side wall's line
-            for a in range(VERTICAL):
-                beside = beside or xi[a] < lo[a] or xi[a] > hi[a]
+            through = xi[VERTICAL] < lo_floor
+            beside = beside_the_tank(xi, ctl)
             if beside and xi[VERTICAL] >= ctl.top:  # over a side wall: it has left the tank
                 rec.bad = i
                 return FAIL_DOMAIN, 0.0
@@ -279,8 +278,8 @@ def make_stepper(dim, periodic, cache=True):
         for i in range(src.shape[0]):
             dst[i] = src[i]
 
-    names = ["equation_of_state", "fields", "reorder", "sort_particles", "left_the_domain", "kick_drift", "kick",
-             "inspect", "lists_for", "copy_into"]
+    names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
+             "kick_drift", "kick", "inspect", "lists_for", "copy_into"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
 
@@ -313,8 +312,8 @@ def make_integrator(passes, cache=True):
     @jit
     def evaluate(P, W, prm, g, nbr):
         """Rates at the current (sorted) state, whose fluid pressures and sound speeds are
-        current (kick and initialise compute them): dummy-wall state, [colour gradient and
-        div r for CSF or shifting], fused pair loop, [CSF acceleration]."""
+        current (kick and initialise compute them): dummy-wall state, [colour gradient, div r
+        and B_i for CSF, shifting or the kernel correction], fused pair loop, [CSF acceleration]."""
         S = fields(P, W)
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)

@@ -179,7 +179,6 @@ def geometry_passes(dim, periodic, cache=True):
 
     # ---------------------------------------------------------------- colour gradient and div r
 
-
     @jit
     def zero_moments(i, S, prm, out):
         colour = out[0]
@@ -344,7 +343,7 @@ def make_passes(features, cache=True):
                 xs = axpy(xs, xsph_weight(m_j, rho_bar, w), sub(v_j, v_i))
             if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
                 near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
-                s_t = axpy(s_t, geometric_volume(m_j, rho_j, k_j, prm.rho0) * shifting_pair_weight(w, prm.w_dx), grad)
+                s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
         return s_rho, a, f, xs, near, s_t
 
     @jit
@@ -366,14 +365,13 @@ def make_passes(features, cache=True):
         xsph = out[2]
         s_rho, a, f, xs, near, s_t = sums
         m_i = S.m[i]
-        drho_i = 2.0 * own[1] * s_rho
+        drho[i] = 2.0 * own[1] * s_rho
         store(accel, i, add(add(a, gravity(prm, DIM)), scale(1.0 / m_i, f)))
         u = scale(prm.xsph, xs)  # position correction velocity: XSPH and the shifting drift
         if USE_SHIFT:
             surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
             u = add(u, shifting_velocity(surface, near, load(S.colour, i, DIM), s_t, prm.shift_strength,
                                          prm.shift_cap))
-        drho[i] = drho_i
         store(xsph, i, u)
 
     if USE_PAIR_ST:

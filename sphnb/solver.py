@@ -513,7 +513,6 @@ class Simulation:
             text = self._particle_text(cause, row)
         if status == FAIL_DOMAIN:
             text += ' (tank.outflow = "remove" takes such particles out and goes on)'
-
         keep = f"; last good checkpoint: {self.checkpoint_path}" if self.checkpoint_path.exists() else ""
         raise SimulationError(f"run stopped at {where}: {text}{keep}; frames kept in {self.run_path}")
 
