@@ -1,6 +1,7 @@
 """What each free-surface option costs per step: whole steps of one case with the option on and off.
 
     python benchmarks/option_cost.py [--case configs/splash.toml] [--rounds 8] [--steps 40] [--warm 0.45]
+                                     [--variants 0,6]
 
 Every variant is warmed to the same simulated time, then the variants take turns advancing
 `--steps` steps, `--rounds` times over, so that a slow spell of the shared machine lands on all
@@ -29,6 +30,7 @@ VARIANTS = [
     ("neither (the earlier default)", ["physics.kernel_correction=false", "tank.free_slip=false"]),
     ("+ density diffusion 0.1", ["physics.density_diffusion=0.1"]),
     ("+ shifting 4", ["physics.shifting=4"]),
+    ("Verlet integrator", ["time.integrator=verlet"]),
 ]
 
 
@@ -38,11 +40,13 @@ def main():
     ap.add_argument("--rounds", type=int, default=8)
     ap.add_argument("--steps", type=int, default=40)
     ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
+    ap.add_argument("--variants", default=None, help="rows of the variant list to time (default all; 0 first)")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/option_cost.json"))
     a = ap.parse_args()
+    variants = VARIANTS if a.variants is None else [VARIANTS[int(k)] for k in a.variants.split(",")]
     tmp = tempfile.TemporaryDirectory()
     sims = []
-    for k, (label, overrides) in enumerate(VARIANTS):
+    for k, (label, overrides) in enumerate(variants):
         sim = Simulation.from_case(load_case(a.case, overrides=overrides), out_dir=Path(tmp.name) / str(k))
         sim.initialise()
         sim.advance(a.warm, 10 ** 7)
@@ -53,7 +57,7 @@ def main():
             t0 = time.perf_counter()
             sim.advance(1e9, a.steps)
             times[label].append(1e3 * (time.perf_counter() - t0) / a.steps)
-    base = min(times[VARIANTS[0][0]])
+    base = min(times[variants[0][0]])
     rows = []
     print(f"{Path(a.case).name}, {sims[0][1].state.n} particles, {a.rounds} rounds of {a.steps} steps")
     print("| variant | best ms/step | median ms/step | best / defaults |")

@@ -28,7 +28,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, NoReturn, Sequence
 
-from .options import Calibration, Choice, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, Choice, Integrator, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_stiffness
 from .physics.kernel import SUPPORT
 from .schema import ALWAYS_WRITTEN_FIELDS, ARRAY_SECTIONS, OUTPUT_FIELDS, REQUIRED, SECTIONS, Derived, Key
@@ -424,12 +424,13 @@ class Physics:
 
 @dataclass(frozen=True)
 class Time:
-    """Time integration: end time, CFL number, fixed ``dt`` (0 = adaptive), step cap (0 = none)."""
+    """Time integration: end time, CFL number, fixed ``dt`` (0 = adaptive), step cap (0 = none), integrator."""
 
     end: float
     cfl: float
     dt: float
     max_steps: int
+    integrator: Integrator = Integrator.VERLET
 
 
 @dataclass(frozen=True)
@@ -945,7 +946,8 @@ def _read_physics(t: _Table) -> Physics:
 
 
 def _read_time(t: _Table) -> Time:
-    return Time(end=t.read("end"), cfl=t.read("cfl"), dt=t.read("dt"), max_steps=t.read("max_steps"))
+    return Time(end=t.read("end"), cfl=t.read("cfl"), dt=t.read("dt"), max_steps=t.read("max_steps"),
+                integrator=t.read("integrator"))
 
 
 def _read_output(t: _Table, name: str, time: Time) -> Output:

@@ -8,7 +8,7 @@ cache keeps it between processes.
 """
 from typing import NamedTuple
 
-from .options import Scheme, SurfaceTensionModel, WallModel
+from .options import Integrator, Scheme, SurfaceTensionModel, WallModel
 
 NO_WALL = 0  # every axis periodic: no tank walls at all
 NO_SURFACE_TENSION = 0
@@ -28,6 +28,11 @@ class Features(NamedTuple):
     density_diffusion: bool = False
     free_slip: bool = False
     kernel_correction: bool = False
+    integrator: int = int(Integrator.VERLET)
+
+    @property
+    def verlet(self):
+        return self.integrator == Integrator.VERLET
 
     @property
     def pairwise(self):
@@ -60,4 +65,5 @@ def features_for(case):
         density_diffusion=ph.density_diffusion > 0.0,
         free_slip=bool(case.tank.free_slip) and not all(periodic) and case.tank.wall == WallModel.DUMMY,
         kernel_correction=bool(ph.kernel_correction),
+        integrator=int(case.time.integrator),
     )

@@ -1,6 +1,7 @@
 """Time integration in compiled code: the whole loop between two output events.
 
-Kick-drift-kick with one evaluation of the rates per step (docs/method.md, "Integrator"):
+Two integrators (`time.integrator`; docs/method.md, "Integrator"). The predictor-corrector
+is kick-drift-kick with one evaluation of the rates per step:
 
     v_1/2   = v_n + dt/2 a_n,        rho_1/2 = rho_n + dt/2 drho_n
     x_n+1   = x_n + dt (v_1/2 + u_n)                      u: XSPH and shifting velocity
@@ -8,6 +9,24 @@ Kick-drift-kick with one evaluation of the rates per step (docs/method.md, "Inte
     (v, rho)_pred = (v, rho)_1/2 + dt/2 (a, drho)_n       the state the rates see
     a_n+1, drho_n+1, u_n+1 = rates(x_n+1, v_pred, rho_pred)
     v_n+1   = v_1/2 + dt/2 a_n+1,    rho_n+1 = rho_1/2 + dt/2 drho_n+1
+
+On the acoustic waves (the density-velocity coupling) this is the explicit trapezoidal
+rule with a lagged rate, which amplifies a pure oscillation at every step size: the
+Riemann solver's dissipation holds it, up to a CFL of about 0.4. Verlet is Stormer-Verlet
+on density and velocity, symplectic and neutrally stable for the oscillation, at the
+price of a second, lighter pass (the pair loop split in two halves):
+
+    x_1/2   = x_n + dt/2 (v_n + u),  rho_1/2 = rho_n + dt/2 drho_n
+    (re-bin into cells and reorder)
+    a, u    = momentum(x_1/2, v_n, rho_1/2)
+    v_n+1   = v_n + dt a,            x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
+    drho    = continuity(x_n+1, v_n+1, rho_1/2)
+    rho_n+1 = rho_1/2 + dt/2 drho
+
+The continuity pass walks the cells of the sort at x_1/2 (a particle has moved by about
+0.03 h since), with the walls and kernel correction of x_1/2; its rate is the one the next
+step's first half uses, so the density advances by the trapezoid of the rates at x_n and
+x_n+1 and the step is second order.
 
 The step is the smallest of the acoustic and force limits (re-evaluated every step) and
 the constant limits of the run (sphnb.physics.timestep). `advance` stops at `t_stop`
@@ -27,7 +46,7 @@ from .options import FLUID, REMOVED, WallModel
 from .passes import Fields
 from .physics.eos import tait_pressure, tait_sound_speed
 from .physics.timestep import acoustic_limit, force_limit
-from .vec import load, norm2, take
+from .vec import add, load, norm2, take
 
 # status codes returned by `advance`
 REACHED_STOP, STEP_LIMIT = 0, 1
@@ -165,10 +184,19 @@ def make_stepper(dim, periodic, cache=True):
         tank, and cannot come back in.) The health check (`inspect`) uses the same rule."""
         return cell_index(xi, g, DIM) < 0 or (xi[VERTICAL] >= ctl.top and beside_the_tank(xi, ctl))
 
+    @jit
+    def drift_particle(x, u_x, i, dt, lengths):
+        """x_i += dt u_x, wrapped into the period on periodic axes."""
+        for a in range(DIM):
+            x[i, a] += dt * u_x[a]
+            if PERIODIC[a]:
+                x[i, a] = wrap_into_period(x[i, a], lengths[a])
+
     @par
-    def kick_drift(P, W, prm, g, ctl, dt):
-        """v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho (fluid only); with
-        ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED."""
+    def kick_drift(P, W, prm, g, ctl, dt_v, dt_x, dt_rho):
+        """v_h = v + dt_v a, x += dt_x (v_h + u), rho_h = rho + dt_rho drho (fluid only); with
+        ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED.
+        Predictor-corrector: (dt/2, dt, dt/2); the first half of a Verlet step: (0, dt/2, dt/2)."""
         x = P.x  # one assignment per array (see equation_of_state)
         v = P.v
         rho = P.rho
@@ -178,16 +206,13 @@ def make_stepper(dim, periodic, cache=True):
         kind = P.kind
         vh = W.vh
         rhoh = W.rhoh
-        half = 0.5 * dt
         lengths = take(g.lx, g.ly, g.lz, DIM)
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 for a in range(DIM):
-                    vh[i, a] = v[i, a] + half * acc[i, a]
-                    x[i, a] += dt * (vh[i, a] + u[i, a])
-                    if PERIODIC[a]:
-                        x[i, a] = wrap_into_period(x[i, a], lengths[a])
-                rhoh[i] = rho[i] + half * drho[i]
+                    vh[i, a] = v[i, a] + dt_v * acc[i, a]
+                drift_particle(x, add(load(vh, i, DIM), load(u, i, DIM)), i, dt_x, lengths)
+                rhoh[i] = rho[i] + dt_rho * drho[i]
                 if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
                     kind[i] = REMOVED
             else:
@@ -196,9 +221,9 @@ def make_stepper(dim, periodic, cache=True):
                 rhoh[i] = rho[i]
 
     @par
-    def kick(P, W, prm, dt):
-        """(v, rho) = (v, rho)_1/2 + dt/2 (a, drho) for fluid particles, then their Tait pressure
-        and sound speed (physics.eos) for the rates to come; walls stay at rest."""
+    def kick(P, W, prm, dt_v, dt_rho):
+        """(v, rho) = (v_h + dt_v a, rho_h + dt_rho drho) for fluid particles, then their Tait
+        pressure and sound speed (physics.eos) for the rates to come; walls stay at rest."""
         v = P.v  # one assignment per array (see equation_of_state)
         rho = P.rho
         acc = P.acc
@@ -208,18 +233,50 @@ def make_stepper(dim, periodic, cache=True):
         rhoh = W.rhoh
         p = W.p
         c = W.c
-        half = 0.5 * dt
         for i in nb.prange(v.shape[0]):
             if kind[i] == FLUID:
                 for a in range(DIM):
-                    v[i, a] = vh[i, a] + half * acc[i, a]
-                rho_i = rhoh[i] + half * drho[i]
+                    v[i, a] = vh[i, a] + dt_v * acc[i, a]
+                rho_i = rhoh[i] + dt_rho * drho[i]
                 rho[i] = rho_i
                 p[i] = tait_pressure(rho_i, prm.rho0, prm.b, prm.gamma) + prm.p_b
                 c[i] = tait_sound_speed(rho_i, prm.rho0, prm.c0, prm.gamma)
             else:
                 for a in range(DIM):
                     v[i, a] = 0.0
+
+    @par
+    def kick_velocity_drift(P, g, dt):
+        """v += dt a, then x += dt/2 (v + u), for fluid particles: Verlet's velocity step at the
+        half-step density and its second half drift."""
+        x = P.x  # one assignment per array (see equation_of_state)
+        v = P.v
+        acc = P.acc
+        u = P.xsph
+        kind = P.kind
+        half = 0.5 * dt
+        lengths = take(g.lx, g.ly, g.lz, DIM)
+        for i in nb.prange(v.shape[0]):
+            if kind[i] == FLUID:
+                for a in range(DIM):
+                    v[i, a] += dt * acc[i, a]
+                drift_particle(x, add(load(v, i, DIM), load(u, i, DIM)), i, half, lengths)
+
+    @par
+    def verlet_close(P, g, ctl, dt):
+        """rho += dt/2 drho for fluid particles, with the density rate of the end of the step;
+        then, with ctl.remove_outflow, a fluid particle that has left the domain becomes REMOVED
+        (only now: the continuity pass before still saw it in its cell, as fluid)."""
+        x = P.x  # one assignment per array (see equation_of_state)
+        rho = P.rho
+        drho = P.drho
+        kind = P.kind
+        half = 0.5 * dt
+        for i in nb.prange(x.shape[0]):
+            if kind[i] == FLUID:
+                rho[i] += half * drho[i]
+                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+                    kind[i] = REMOVED
 
     @jit
     def inspect(P, prm, ctl, report):
@@ -279,7 +336,8 @@ def make_stepper(dim, periodic, cache=True):
             dst[i] = src[i]
 
     names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
-             "kick_drift", "kick", "inspect", "lists_for", "copy_into"]
+             "drift_particle", "kick_drift", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
+             "copy_into"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
 
@@ -293,7 +351,10 @@ def make_integrator(passes, cache=True):
     CSF = features.csf
     # colour gradient, div r and B_i: CSF normals, shifting's surface, the kernel correction
     MOMENTS = CSF or bool(features.shifting) or bool(features.kernel_correction)
+    VERLET = features.verlet
     fluid_rates = passes.fluid_rates
+    momentum_rates = passes.momentum_rates
+    continuity_rates = passes.continuity_rates
     wall_state = passes.wall_state
     shepard_density = passes.shepard_density
     volume_moments = passes.volume_moments
@@ -304,24 +365,57 @@ def make_integrator(passes, cache=True):
     sort_particles = stepper.sort_particles
     kick_drift = stepper.kick_drift
     kick = stepper.kick
+    kick_velocity_drift = stepper.kick_velocity_drift
+    verlet_close = stepper.verlet_close
     inspect = stepper.inspect
     lists_for = stepper.lists_for
     copy_into = stepper.copy_into
     jit = nb.njit(cache=cache, error_model="numpy")
 
     @jit
-    def evaluate(P, W, prm, g, nbr):
-        """Rates at the current (sorted) state, whose fluid pressures and sound speeds are
-        current (kick and initialise compute them): dummy-wall state, [colour gradient, div r
-        and B_i for CSF, shifting or the kernel correction], fused pair loop, [CSF acceleration]."""
+    def prepare(P, W, prm, g, nbr):
+        """What the pair loops read besides the particles' own state: the dummy-wall state (the
+        fluid's Tait pressure and sound speed are already current: the kicks and `initialise`
+        compute them) and, for CSF, shifting or the kernel correction, the colour gradient,
+        div r and B_i."""
         S = fields(P, W)
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
         if MOMENTS:
             volume_moments(S, prm, g, (W.colour,), nbr)
-        fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+
+    @jit
+    def momentum(P, W, prm, g, nbr):
+        """Acceleration and position-correction velocity (Verlet's first pass), after `prepare`."""
+        S = fields(P, W)
+        momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
             csf_acceleration(S, prm, g, (P.acc,), nbr)
+
+    @jit
+    def continuity(P, W, prm, g, nbr):
+        """drho/dt (Verlet's second pass), with the walls and moments of the same step."""
+        continuity_rates(fields(P, W), prm, g, (P.drho, P.acc, P.xsph), nbr)
+
+    @jit
+    def evaluate(P, W, prm, g, nbr):
+        """All rates at the current (sorted) state: `prepare`, then the fused pair loop and [the
+        CSF acceleration], or, for Verlet, its two passes at this one state."""
+        prepare(P, W, prm, g, nbr)
+        if VERLET:
+            momentum(P, W, prm, g, nbr)
+            continuity(P, W, prm, g, nbr)
+        else:
+            S = fields(P, W)
+            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+            if CSF:
+                csf_acceleration(S, prm, g, (P.acc,), nbr)
+
+    @jit
+    def shepard_reset(P, W, prm, g, nbr):
+        """Replace the fluid's density by its Shepard-corrected summation."""
+        shepard_density(fields(P, W), prm, g, (W.scratch,), nbr)
+        copy_into(P.rho, W.scratch)
 
     @jit
     def advance(P, W, prm, g, ctl, report, t_stop, max_steps):
@@ -355,22 +449,37 @@ def make_integrator(passes, cache=True):
                 dt = remaining
             elif dt > 0.5 * remaining:
                 dt = 0.5 * remaining  # two even steps instead of a sliver at the end
-            kick_drift(P, W, prm, g, ctl, dt)
+            shepard_due = SHEPARD and ctl.shepard_interval > 0 and (step + 1) % ctl.shepard_interval == 0
+            half = 0.5 * dt
+            if VERLET:  # x_1/2 = x + dt/2 (v + u), rho_1/2 = rho + dt/2 drho
+                kick_drift(P, W, prm, g, ctl, 0.0, half, half)
+            else:  # v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho
+                kick_drift(P, W, prm, g, ctl, half, dt, half)
             bad, most = sort_particles(P, W, g)
             if bad >= 0:
                 rec.bad = bad
                 status = FAIL_DOMAIN
                 break
             nbr = lists_for(nbr, most)
-            kick(P, W, prm, dt)  # predicted state, with its pressure
-            evaluate(P, W, prm, g, nbr)
-            kick(P, W, prm, dt)  # corrected state
+            if VERLET:
+                kick(P, W, prm, 0.0, 0.0)  # (v, rho_1/2) in cell order, with the pressure of rho_1/2
+                if shepard_due:
+                    shepard_reset(P, W, prm, g, nbr)
+                    equation_of_state(P, W, prm)
+                prepare(P, W, prm, g, nbr)
+                momentum(P, W, prm, g, nbr)  # a(x_1/2, rho_1/2), u
+                kick_velocity_drift(P, g, dt)  # v_n+1 = v + dt a, x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
+                continuity(P, W, prm, g, nbr)  # drho(x_n+1, v_n+1)
+                verlet_close(P, g, ctl, dt)  # rho_n+1 = rho_1/2 + dt/2 drho
+            else:
+                kick(P, W, prm, half, half)  # predicted state, with its pressure
+                evaluate(P, W, prm, g, nbr)
+                kick(P, W, prm, half, half)  # corrected state
+                if shepard_due:
+                    shepard_reset(P, W, prm, g, nbr)
             t += dt
             step += 1
             taken += 1
-            if SHEPARD and ctl.shepard_interval > 0 and step % ctl.shepard_interval == 0:
-                shepard_density(fields(P, W), prm, g, (W.scratch,), nbr)
-                copy_into(P.rho, W.scratch)
             rec.dt = dt
         rec.t = t
         rec.step = step
@@ -397,7 +506,8 @@ def make_integrator(passes, cache=True):
         report[0].capacity = lists_for(W.nbr, most).shape[2]
         return -1
 
-    it = Stepper({"evaluate": evaluate, "advance": advance, "initialise": initialise}, features.tag())
+    it = Stepper({"prepare": prepare, "momentum": momentum, "continuity": continuity, "evaluate": evaluate,
+                  "shepard_reset": shepard_reset, "advance": advance, "initialise": initialise}, features.tag())
     for name in ("equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "kick", "inspect",
                  "lists_for", "copy_into"):
         setattr(it, name, getattr(stepper, name))

@@ -88,6 +88,13 @@ class Kind(IntEnum):
     REMOVED = 3  # a fluid particle that left the domain with `tank.outflow = "remove"`
 
 
+class Integrator(Choice):
+    """The time integrator (sphnb.integrate)."""
+
+    PREDICTOR_CORRECTOR = 0, "predictor-corrector"
+    VERLET = 1, "verlet"
+
+
 class Outflow(Choice):
     """What a fluid particle leaving the domain does to the run."""
 

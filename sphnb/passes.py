@@ -9,6 +9,8 @@ a `PassParts`, handed to the CPU shell `gather_pass`; none walks neighbours itse
     fluid_rates      the fused pair loop: continuity, momentum (pressure, artificial and
                      laminar viscosity, repulsive walls), pairwise surface tension, XSPH and
                      the shifting sums (docs/method.md, "Balance equations")
+    momentum_rates   its momentum half (with XSPH and shifting), and
+    continuity_rates its continuity half: the two passes of the Verlet integrator
     wall_state       pressure, density and sound speed of the dummy wall particles
     shepard_density  Shepard-corrected density summation
     volume_moments   colour gradient g_i, position divergence div r_i (CSF normals, the
@@ -260,125 +262,141 @@ def make_passes(features, cache=True):
     REPULSIVE = features.wall == WallModel.REPULSIVE
     jit = inline_jit(cache)
 
-    # ---------------------------------------------------------------- fused fluid rates
+    # ---------------------------------------------------------------- fluid rates
 
-    @jit
-    def rates_begin(i, S, prm):
-        rho_i = S.rho[i]
-        # B_i of the kernel correction (from volume_moments), or a placeholder the pairs ignore
-        b_i = load_matrix(S.colour, i, DIM + 1, DIM) if KERNEL_CORRECTION else identity(DIM)
-        own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i)
-        z = zeros(DIM)
-        # sums: sum V_j (v_i - v*).gradW, a, pair force, XSPH, a fluid neighbour at a free
-        # surface (shifting), the shifting gradient
-        return own, (0.0, z, z, z, False, z)
+    def rates_parts(DENSITY, MOMENTUM):
+        """The pair loop of the fluid rates: DENSITY (continuity, density diffusion) and
+        MOMENTUM (pressure force, viscosities, pair surface tension, XSPH, shifting), both for
+        the fused loop of the predictor-corrector integrator, one each for the two passes of
+        Verlet. The half that is off is folded away; its arrays are left as they are."""
 
-    @jit
-    def rates_pair(i, j, d, r2, S, prm, own, sums):
-        """One neighbour's share of continuity, momentum, XSPH and the shifting sums
-        (docs/method.md, "Balance equations"); dummy walls enter with the mirror velocity."""
-        v_i, rho_i, inv_rho_i, p_i, c_i, b_i = own
-        s_rho, a, f, xs, near, s_t = sums
-        k_j = S.kind[j]
-        r = np.sqrt(r2)
-        if REPULSIVE and k_j == REPULSIVE_WALL:
-            a = axpy(a, lennard_jones_wall(r, prm.lj_r0, prm.lj_d), d)
-            return s_rho, a, f, xs, near, s_t
-        if k_j == FLUID:
-            v_j = load(S.v, j, DIM)
-        elif FREE_SLIP:  # a dummy wall particle: v_i mirrored in the wall
-            n_w = take(wall_side(S.x[j, 0], prm.tank_x), wall_side(S.x[j, 1], prm.tank_y),
-                       wall_side(S.x[j, DIM - 1], prm.tank_z), DIM)
-            v_j = slip_mirror_velocity(v_i, scale(1.0 / np.sqrt(norm2(n_w)), n_w))
-        else:  # ... or its image -v_i (no slip)
-            v_j = mirror_velocity(v_i)
-        rho_j = S.rho[j]
-        p_j = S.p[j]
-        c_j = S.c[j]
-        m_j = S.m[j]
-        fw = wendland_dw_over_r(r, prm.h, prm.a_d)
-        grad = scale(fw, d)
-        rho_bar = 0.5 * (rho_i + rho_j)
-        if SCHEME == Scheme.CLASSIC:
-            p_star = 0.5 * (p_i + p_j)
-            v_star = scale(0.5, add(v_i, v_j))
-        else:
-            e = scale(1.0 / r, d)
-            u_l = -dot(v_i, e)
-            u_r = -dot(v_j, e)
-            dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
-            if SCHEME == Scheme.RIEMANN:
-                p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
-            else:
-                p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
-            v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
-        vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile
-        # the gradient of the pair's pressure and continuity terms: B_ij grad_i W_ij with the
-        # kernel correction (physics.correction), the same in both, so that the pressure force's
-        # work is still the elastic energy continuity stores
-        grad_c = grad
-        if KERNEL_CORRECTION:
+        @jit
+        def rates_begin(i, S, prm):
+            rho_i = S.rho[i]
+            # B_i of the kernel correction (from volume_moments), or a placeholder the pairs ignore
+            b_i = load_matrix(S.colour, i, DIM + 1, DIM) if KERNEL_CORRECTION else identity(DIM)
+            own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i)
+            z = zeros(DIM)
+            # sums: sum V_j (v_i - v*).gradW, a, pair force, XSPH, a fluid neighbour at a free
+            # surface (shifting), the shifting gradient
+            return own, (0.0, z, z, z, False, z)
+
+        @jit
+        def rates_pair(i, j, d, r2, S, prm, own, sums):
+            """One neighbour's share of continuity, momentum, XSPH and the shifting sums
+            (docs/method.md, "Balance equations"); dummy walls enter with the mirror velocity."""
+            v_i, rho_i, inv_rho_i, p_i, c_i, b_i = own
+            s_rho, a, f, xs, near, s_t = sums
+            k_j = S.kind[j]
+            r = np.sqrt(r2)
+            if REPULSIVE and k_j == REPULSIVE_WALL:
+                if MOMENTUM:
+                    a = axpy(a, lennard_jones_wall(r, prm.lj_r0, prm.lj_d), d)
+                return s_rho, a, f, xs, near, s_t
             if k_j == FLUID:
-                grad_c = mean_matvec(b_i, load_matrix(S.colour, j, DIM + 1, DIM), grad)
+                v_j = load(S.v, j, DIM)
+            elif FREE_SLIP:  # a dummy wall particle: v_i mirrored in the wall
+                n_w = take(wall_side(S.x[j, 0], prm.tank_x), wall_side(S.x[j, 1], prm.tank_y),
+                           wall_side(S.x[j, DIM - 1], prm.tank_z), DIM)
+                v_j = slip_mirror_velocity(v_i, scale(1.0 / np.sqrt(norm2(n_w)), n_w))
+            else:  # ... or its image -v_i (no slip)
+                v_j = mirror_velocity(v_i)
+            rho_j = S.rho[j]
+            p_j = S.p[j]
+            c_j = S.c[j]
+            m_j = S.m[j]
+            fw = wendland_dw_over_r(r, prm.h, prm.a_d)
+            grad = scale(fw, d)
+            rho_bar = 0.5 * (rho_i + rho_j)
+            if SCHEME == Scheme.CLASSIC:
+                p_star = 0.5 * (p_i + p_j)
+                v_star = scale(0.5, add(v_i, v_j))
             else:
-                grad_c = matvec(b_i, grad)
-        s_rho += vol_j * dot(sub(v_i, v_star), grad_c)
-        if USE_DIFFUSION and k_j == FLUID:  # delta-SPH, folded into s_rho (drho = 2 rho_i s_rho)
-            rho_h = hydrostatic_density_difference(rho_bar, c_i, c_j, gravity(prm, DIM), d)
-            s_rho += (0.5 * prm.diffusion * inv_rho_i) * density_diffusion_pair(rho_i, rho_j, rho_h, vol_j, fw)
-        fp = -2.0 * vol_j * p_star * inv_rho_i
-        if KERNEL_CORRECTION:
-            a = axpy(a, fp, grad_c)
-            fp = 0.0
-        if USE_AV:
-            fp -= m_j * monaghan_viscosity(dot(sub(v_i, v_j), d), r2, prm.h, 0.5 * (c_i + c_j), rho_bar,
-                                           prm.alpha, prm.beta)
-        a = axpy(a, fp, grad)
-        if USE_VISC:  # no slip: a wall particle moves with -v_i
-            v_jv = v_j if (k_j == FLUID or not FREE_SLIP) else mirror_velocity(v_i)
-            a = axpy(a, morris_viscosity_factor(m_j, prm.mu, prm.mu, rho_i, rho_j, fw * r2, r2, prm.h), sub(v_i, v_jv))
-        if USE_XSPH or USE_SHIFT:
-            w = wendland_w(r, prm.h, prm.a_d)
-            if USE_XSPH and k_j == FLUID:
-                xs = axpy(xs, xsph_weight(m_j, rho_bar, w), sub(v_j, v_i))
-            if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
-                near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
-                s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
-        return s_rho, a, f, xs, near, s_t
+                e = scale(1.0 / r, d)
+                u_l = -dot(v_i, e)
+                u_r = -dot(v_j, e)
+                dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
+                if SCHEME == Scheme.RIEMANN:
+                    p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
+                else:
+                    p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
+                v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
+            vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile
+            # the gradient of the pair's pressure and continuity terms: B_ij grad_i W_ij with the
+            # kernel correction (physics.correction), the same in both, so that the pressure force's
+            # work is still the elastic energy continuity stores
+            grad_c = grad
+            if KERNEL_CORRECTION:
+                if k_j == FLUID:
+                    grad_c = mean_matvec(b_i, load_matrix(S.colour, j, DIM + 1, DIM), grad)
+                else:
+                    grad_c = matvec(b_i, grad)
+            if DENSITY:
+                s_rho += vol_j * dot(sub(v_i, v_star), grad_c)
+                if USE_DIFFUSION and k_j == FLUID:  # delta-SPH, folded into s_rho (drho = 2 rho_i s_rho)
+                    rho_h = hydrostatic_density_difference(rho_bar, c_i, c_j, gravity(prm, DIM), d)
+                    s_rho += (0.5 * prm.diffusion * inv_rho_i) * density_diffusion_pair(rho_i, rho_j, rho_h, vol_j, fw)
+            if not MOMENTUM:
+                return s_rho, a, f, xs, near, s_t
+            fp = -2.0 * vol_j * p_star * inv_rho_i
+            if KERNEL_CORRECTION:
+                a = axpy(a, fp, grad_c)
+                fp = 0.0
+            if USE_AV:
+                fp -= m_j * monaghan_viscosity(dot(sub(v_i, v_j), d), r2, prm.h, 0.5 * (c_i + c_j), rho_bar,
+                                               prm.alpha, prm.beta)
+            a = axpy(a, fp, grad)
+            if USE_VISC:  # no slip: a wall particle moves with -v_i
+                v_jv = v_j if (k_j == FLUID or not FREE_SLIP) else mirror_velocity(v_i)
+                a = axpy(a, morris_viscosity_factor(m_j, prm.mu, prm.mu, rho_i, rho_j, fw * r2, r2, prm.h),
+                         sub(v_i, v_jv))
+            if USE_XSPH or USE_SHIFT:
+                w = wendland_w(r, prm.h, prm.a_d)
+                if USE_XSPH and k_j == FLUID:
+                    xs = axpy(xs, xsph_weight(m_j, rho_bar, w), sub(v_j, v_i))
+                if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
+                    near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
+                    s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
+            return s_rho, a, f, xs, near, s_t
 
-    @jit
-    def within_pair_range(j, r2, S, prm):
-        return (r2 < prm.pair_range * prm.pair_range) & (S.kind[j] == FLUID)
+        @jit
+        def within_pair_range(j, r2, S, prm):
+            return (r2 < prm.pair_range * prm.pair_range) & (S.kind[j] == FLUID)
 
-    @jit
-    def pair_surface_tension(i, j, d, r2, S, prm, own, sums):
-        """sum_j F_ij over the fluid neighbours within the pair range (physics.surface_tension)."""
-        s_rho, a, f, xs, near, s_t = sums
-        r = np.sqrt(r2)
-        f = axpy(f, pair_surface_force(r, prm.pair_range, prm.pair_strength) / r, d)
-        return s_rho, a, f, xs, near, s_t
+        @jit
+        def pair_surface_tension(i, j, d, r2, S, prm, own, sums):
+            """sum_j F_ij over the fluid neighbours within the pair range (physics.surface_tension)."""
+            s_rho, a, f, xs, near, s_t = sums
+            r = np.sqrt(r2)
+            f = axpy(f, pair_surface_force(r, prm.pair_range, prm.pair_strength) / r, d)
+            return s_rho, a, f, xs, near, s_t
 
-    @jit
-    def rates_end(i, own, sums, S, prm, out):
-        drho = out[0]  # one array per statement (sphnb.loops: unpacked arrays lose their stores)
-        accel = out[1]
-        xsph = out[2]
-        s_rho, a, f, xs, near, s_t = sums
-        m_i = S.m[i]
-        drho[i] = 2.0 * own[1] * s_rho
-        store(accel, i, add(add(a, gravity(prm, DIM)), scale(1.0 / m_i, f)))
-        u = scale(prm.xsph, xs)  # position correction velocity: XSPH and the shifting drift
-        if USE_SHIFT:
-            surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
-            u = add(u, shifting_velocity(surface, near, load(S.colour, i, DIM), s_t, prm.shift_strength,
-                                         prm.shift_cap))
-        store(xsph, i, u)
+        @jit
+        def rates_end(i, own, sums, S, prm, out):
+            drho = out[0]  # one array per statement (sphnb.loops: unpacked arrays lose their stores)
+            accel = out[1]
+            xsph = out[2]
+            s_rho, a, f, xs, near, s_t = sums
+            if DENSITY:
+                drho[i] = 2.0 * own[1] * s_rho
+            if MOMENTUM:
+                m_i = S.m[i]
+                store(accel, i, add(add(a, gravity(prm, DIM)), scale(1.0 / m_i, f)))
+                u = scale(prm.xsph, xs)  # position correction velocity: XSPH and the shifting drift
+                if USE_SHIFT:
+                    surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
+                    u = add(u, shifting_velocity(surface, near, load(S.colour, i, DIM), s_t, prm.shift_strength,
+                                                 prm.shift_cap))
+                store(xsph, i, u)
 
-    if USE_PAIR_ST:
-        fluid_rates = PassParts(is_fluid, leave, rates_begin, rates_pair, rates_end, within_pair_range,
-                                pair_surface_tension)
-    else:
-        fluid_rates = PassParts(is_fluid, leave, rates_begin, rates_pair, rates_end)
+        if USE_PAIR_ST and MOMENTUM:
+            return PassParts(is_fluid, leave, rates_begin, rates_pair, rates_end, within_pair_range,
+                             pair_surface_tension)
+        return PassParts(is_fluid, leave, rates_begin, rates_pair, rates_end)
+
+    fluid_rates = rates_parts(True, True)
+    momentum_rates = rates_parts(False, True)
+    continuity_rates = rates_parts(True, False)
 
     # ---------------------------------------------------------------- continuum surface force
 
@@ -420,7 +438,8 @@ def make_passes(features, cache=True):
 
     csf_acceleration = PassParts(has_normal, leave, csf_begin, csf_pair, csf_end)
 
-    parts = dict(fluid_rates=fluid_rates, csf_acceleration=csf_acceleration)
+    parts = dict(fluid_rates=fluid_rates, momentum_rates=momentum_rates, continuity_rates=continuity_rates,
+                 csf_acceleration=csf_acceleration)
     compiled = _compile(parts, DIM, PERIODIC, features.tag(), cache)
     shared_parts, shared = geometry_passes(DIM, PERIODIC, cache)
     return Passes(features, {**parts, **shared_parts}, {**compiled, **shared})

@@ -16,7 +16,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .options import Calibration, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, Integrator, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
 
 # --------------------------------------------------------------------------
 # Building blocks
@@ -245,12 +245,20 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
     ),
     "time": (
         Key("end", "number", REQUIRED, "end time (s)", POSITIVE),
-        Key("cfl", "number", 0.3, "coefficient of the acoustic time-step limit", Range(0, 1, lo_open=True)),
+        Key("cfl", "number", 0.6,
+            "coefficient of the acoustic time-step limit; measured stable to 0.8 (dam break) and 0.9 (splash) with "
+            "the Verlet integrator, 0.35 and 0.4 with the predictor-corrector (use 0.3 there)",
+            Range(0, 1, lo_open=True)),
         Key("dt", "number", 0.0,
             "fixed time step (s); 0 is adaptive. A fixed step above the stable step at the start is refused "
             "(exit 2)", NON_NEGATIVE),
         Key("max_steps", "integer", 0,
             "stop after this many steps, writing a final frame and checkpoint; 0 means no cap", NON_NEGATIVE),
+        Key("integrator", "choice", Integrator.VERLET,
+            "`predictor-corrector`: kick-drift-kick with one evaluation of all rates per step, the rates at a "
+            "predicted state; `verlet`: Stormer-Verlet on density and velocity, a momentum pass at the half-step "
+            "density and a continuity pass with the new velocity (two lighter passes per step; see "
+            "[Method](docs/method.md#integrator))", choices=tuple(Integrator)),
     ),
     "output": (
         Key("directory", "string", Derived('`"runs/<name>"`'),

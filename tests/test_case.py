@@ -17,7 +17,7 @@ from sphnb.case import (
     reference_speed,
 )
 from sphnb.case import SCHEMA
-from sphnb.options import Calibration, LatticeKind, Scheme, WallModel
+from sphnb.options import Calibration, Integrator, LatticeKind, Scheme, WallModel
 from sphnb.schema import ARRAY_SECTIONS, REFERENCE_COLUMNS, REQUIRED, SECTIONS, Derived, allowed_text, default_text
 from sphnb.schema import key as schema_key
 from sphnb.schema import reference_row
@@ -101,7 +101,8 @@ def test_defaults_filled(splash_text):
     assert physics.surface_tension == 0.0
     assert physics.surface_tension_range == 1.0
     assert physics.surface_tension_calibration == Calibration.LATTICE
-    assert (case.time.cfl, case.time.dt, case.time.max_steps) == (0.3, 0.0, 0)
+    assert (case.time.cfl, case.time.dt, case.time.max_steps) == (0.6, 0.0, 0)
+    assert case.time.integrator == Integrator.VERLET
     assert case.output.directory == "runs/splash"
     assert case.output.fields == OUTPUT_FIELDS
     assert case.output.energy is True

@@ -10,7 +10,7 @@ from sphnb.case import parse_case
 from sphnb.options import FLUID
 from sphnb.physics.eos import tait_elastic_energy, tait_pressure
 from sphnb.plots import time_series
-from sphnb.solver import Simulation
+from sphnb.solver import Simulation, SimulationError
 
 DROPLET = """
 [case]
@@ -39,14 +39,16 @@ surface_tension = {sigma}
 surface_tension_model = "{model}"
 [time]
 end = {end}
-cfl = 0.15
+cfl = {cfl}
+integrator = "{integrator}"
 [output]
 interval = 0.01
 """
 
 
-def droplet(tmp_path, sigma=0.05, model="pairwise", end=0.17):
-    sim = Simulation.from_case(parse_case(DROPLET.format(sigma=sigma, model=model, end=end)), out_dir=tmp_path)
+def droplet(tmp_path, sigma=0.05, model="pairwise", end=0.17, cfl=0.15, integrator="verlet"):
+    text = DROPLET.format(sigma=sigma, model=model, end=end, cfl=cfl, integrator=integrator)
+    sim = Simulation.from_case(parse_case(text), out_dir=tmp_path)
     sim.run()
     return sim, time_series(sim.run_path)
 
@@ -65,12 +67,29 @@ def test_pairwise_droplet_with_nothing_dissipative_keeps_its_total_energy(tmp_pa
     assert np.max(np.abs(s["total_energy"] - s["total_energy"][0])) < 0.01 * ke0
 
 
+def test_verlet_keeps_the_energy_the_predictor_corrector_gains_at_a_large_step(tmp_path):
+    """The same droplet at CFL 0.6 (391 steps). Verlet, symplectic on density and velocity,
+    keeps the total within 0.1 % of the initial kinetic energy (measured 0.014 %) and the
+    momentum at round-off. The predictor-corrector, whose rates see a predicted state,
+    amplifies acoustic modes at any step (docs/method.md, "Integrator"); with nothing
+    dissipative to hold them the energy monitor stops it early (measured: step 46, +70 %)."""
+    sim, s = droplet(tmp_path / "verlet", cfl=0.6)
+    assert sim.state.step > 380
+    ke0 = s["kinetic_energy"][0]
+    assert np.max(np.abs(s["total_energy"] - s["total_energy"][0])) < 1e-3 * ke0
+    fluid = sim.state.kind == FLUID
+    mv = sim.state.m[fluid][:, None] * sim.state.v[fluid]
+    assert np.all(np.abs(mv.sum(axis=0)) < 1e-12 * np.abs(mv).sum())
+    with pytest.raises(SimulationError, match="total energy grew"):
+        droplet(tmp_path / "pc", cfl=0.6, integrator="predictor-corrector")
+
+
 def test_csf_surface_energy_is_sigma_times_the_perimeter(tmp_path):
     """The CSF term of the budget, f sigma sum V |g|, is sigma times the droplet's perimeter
     2 pi R to within 10 % on the initial lattice (measured 0.935 at R/dx = 10): the one-sided
     colour gradient integrates to 0.487 of the length there, and f = 1.92 was set on forces."""
     # the feature set of tests/test_csf.py (limited Riemann, laminar viscosity), compiled there anyway
-    case = parse_case(DROPLET.format(sigma=2.0, model="csf", end=0.01),
+    case = parse_case(DROPLET.format(sigma=2.0, model="csf", end=0.01, cfl=0.6, integrator="verlet"),
                       overrides=["physics.scheme=riemann-limited", "physics.viscosity=0.2"])
     sim = Simulation.from_case(case, out_dir=tmp_path)
     sim.initialise()

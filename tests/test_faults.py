@@ -24,12 +24,13 @@ DAM_BREAK = str(CONFIGS / "validation" / "dam_break.toml")
 
 
 def test_energy_growth_stops_the_run(tmp_path):
-    """The classic scheme at CFL 0.5 gains 9 % of its energy in the a/dx = 20 dam break
-    without tripping any other check (benchmarks/stability.py); the monitor stops it,
-    names the fastest particle and keeps the frames written before."""
+    """The classic scheme with the predictor-corrector at CFL 0.5 gains 9 % of its energy in
+    the a/dx = 20 dam break without tripping any other check (benchmarks/stability.py); the
+    monitor stops it, names the fastest particle and keeps the frames written before."""
     out = tmp_path / "run"
     r = invoke("run", DAM_BREAK, "--out", out, "-q", "--set", "lattice.spacing=0.0125", "--set",
-               "physics.scheme=classic", "--set", "physics.alpha=0.1", "--set", "time.cfl=0.5")
+               "physics.scheme=classic", "--set", "physics.alpha=0.1", "--set", "time.cfl=0.5",
+               "--set", "time.integrator=predictor-corrector")
     line = assert_one_line_error(r, 3, "total energy grew by", "particle id", "frames kept")
     assert "step" in line and "t = " in line
     assert len(list_frames(out / "v_dam_break.h5")) > 1

@@ -167,9 +167,9 @@ def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path):
     whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
     for sim in (whole, cut):
         sim.initialise()
-    whole.advance(0.03, 100000)
-    while cut.state.t < 0.03 - 1e-12:
-        cut.advance(0.03, 1)
+    whole.advance(0.06, 100000)
+    while cut.state.t < 0.06 - 1e-12:
+        cut.advance(0.06, 1)
     assert whole.state.step == cut.state.step > 60
     assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
 
