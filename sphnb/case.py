@@ -418,6 +418,8 @@ class Physics:
     shifting: float = 0.0
     #: delta-SPH density diffusion coefficient delta (0: off), hydrostatic part removed
     density_diffusion: float = 0.0
+    #: declumping strength A (pairs closer than 0.75 dx moved apart; 0: off)
+    declumping: float = 1.0
     #: the pressure force along B_ij grad W_ij, B_i the inverse of the kernel's moment matrix
     kernel_correction: bool = True
 
@@ -941,6 +943,7 @@ def _read_physics(t: _Table) -> Physics:
         background_pressure=t.read("background_pressure"),
         shifting=t.read("shifting"),
         density_diffusion=t.read("density_diffusion"),
+        declumping=t.read("declumping"),
         kernel_correction=t.read("kernel_correction"),
     )
 

@@ -26,6 +26,7 @@ class Features(NamedTuple):
     periodic: tuple = (False, False)
     shifting: bool = False
     density_diffusion: bool = False
+    declumping: bool = True
     free_slip: bool = False
     kernel_correction: bool = False
     integrator: int = int(Integrator.VERLET)
@@ -63,6 +64,7 @@ def features_for(case):
         periodic=periodic,
         shifting=ph.shifting > 0.0,
         density_diffusion=ph.density_diffusion > 0.0,
+        declumping=ph.declumping > 0.0,
         free_slip=bool(case.tank.free_slip) and not all(periodic) and case.tank.wall == WallModel.DUMMY,
         kernel_correction=bool(ph.kernel_correction),
         integrator=int(case.time.integrator),

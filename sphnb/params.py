@@ -13,6 +13,7 @@ import numba as nb
 from .jit import term
 
 from .options import SurfaceTensionModel
+from .physics.declumping import DECLUMP_DISTANCE
 from .physics.eos import tait_stiffness
 from .physics.kernel import SUPPORT, wendland_c2_constant, wendland_w
 from .physics.surface_tension import csf_applied_sigma
@@ -43,8 +44,11 @@ class Params(NamedTuple):
     lj_r0: float  # repulsive boundary: cut-off (m)
     lj_d: float  # ... and strength D (m^2/s^2)
     shift_strength: float  # shifting A h U (m^2/s)
-    shift_cap: float  # shifting velocity cap U (m/s)
+    shift_cap: float  # the reference speed U: the cap of the shifting and declumping velocities (m/s)
     diffusion: float  # delta-SPH delta h c0 (m^2/s)
+    declump_strength: float  # declumping A h U (m^2/s)
+    declump_r2: float  # declumping acts below this squared distance, (0.75 dx)^2 (m^2)
+    w_declump: float  # W at 0.75 dx
     tank_x: float  # the tank's fluid region [0, tank_x] x [0, tank_y] (x [0, tank_z]): walls lie outside
     tank_y: float
     tank_z: float
@@ -81,6 +85,9 @@ def make_params(case, scene, pair_strength):
         shift_strength=float(ph.shifting * h * case.reference_speed),
         shift_cap=float(case.reference_speed),
         diffusion=float(ph.density_diffusion * h * ph.c0),
+        declump_strength=float(ph.declumping * h * case.reference_speed),
+        declump_r2=float((DECLUMP_DISTANCE * case.nearest_spacing) ** 2),
+        w_declump=float(wendland_w(DECLUMP_DISTANCE * case.nearest_spacing, h, a_d)),
         tank_x=float(case.tank.width),
         tank_y=float(case.tank.height),
         tank_z=float(getattr(case.tank, "depth", 0.0)),

@@ -34,6 +34,7 @@ from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, Scheme, WallModel
 from .physics.correction import (
     correction_matrix, identity, load_matrix, matvec, mean_matvec, outer_axpy, zero_matrix,
 )
+from .physics.declumping import declumping_velocity, declumping_weight
 from .physics.diffusion import density_diffusion_pair, hydrostatic_density_difference
 from .physics.eos import tait_density, tait_sound_speed
 from .physics.kernel import wendland_dw_over_r, wendland_w
@@ -257,6 +258,7 @@ def make_passes(features, cache=True):
     USE_XSPH = bool(features.xsph)
     USE_SHIFT = bool(features.shifting)
     USE_DIFFUSION = bool(features.density_diffusion)
+    USE_DECLUMP = bool(features.declumping)
     FREE_SLIP = bool(features.free_slip)
     KERNEL_CORRECTION = bool(features.kernel_correction)
     REPULSIVE = features.wall == WallModel.REPULSIVE
@@ -278,21 +280,21 @@ def make_passes(features, cache=True):
             own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i)
             z = zeros(DIM)
             # sums: sum V_j (v_i - v*).gradW, a, pair force, XSPH, a fluid neighbour at a free
-            # surface (shifting), the shifting gradient
-            return own, (0.0, z, z, z, False, z)
+            # surface (shifting), the shifting gradient, the declumping gradient
+            return own, (0.0, z, z, z, False, z, z)
 
         @jit
         def rates_pair(i, j, d, r2, S, prm, own, sums):
             """One neighbour's share of continuity, momentum, XSPH and the shifting sums
             (docs/method.md, "Balance equations"); dummy walls enter with the mirror velocity."""
             v_i, rho_i, inv_rho_i, p_i, c_i, b_i = own
-            s_rho, a, f, xs, near, s_t = sums
+            s_rho, a, f, xs, near, s_t, s_d = sums
             k_j = S.kind[j]
             r = np.sqrt(r2)
             if REPULSIVE and k_j == REPULSIVE_WALL:
                 if MOMENTUM:
                     a = axpy(a, lennard_jones_wall(r, prm.lj_r0, prm.lj_d), d)
-                return s_rho, a, f, xs, near, s_t
+                return s_rho, a, f, xs, near, s_t, s_d
             if k_j == FLUID:
                 v_j = load(S.v, j, DIM)
             elif FREE_SLIP:  # a dummy wall particle: v_i mirrored in the wall
@@ -337,7 +339,7 @@ def make_passes(features, cache=True):
                     rho_h = hydrostatic_density_difference(rho_bar, c_i, c_j, gravity(prm, DIM), d)
                     s_rho += (0.5 * prm.diffusion * inv_rho_i) * density_diffusion_pair(rho_i, rho_j, rho_h, vol_j, fw)
             if not MOMENTUM:
-                return s_rho, a, f, xs, near, s_t
+                return s_rho, a, f, xs, near, s_t, s_d
             fp = -2.0 * vol_j * p_star * inv_rho_i
             if KERNEL_CORRECTION:
                 a = axpy(a, fp, grad_c)
@@ -357,7 +359,9 @@ def make_passes(features, cache=True):
                 if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
                     near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
                     s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
-            return s_rho, a, f, xs, near, s_t
+            if USE_DECLUMP and k_j == FLUID and r2 < prm.declump_r2:  # a pair below 0.75 dx
+                s_d = axpy(s_d, vol_j * declumping_weight(wendland_w(r, prm.h, prm.a_d), prm.w_declump), grad)
+            return s_rho, a, f, xs, near, s_t, s_d
 
         @jit
         def within_pair_range(j, r2, S, prm):
@@ -366,17 +370,17 @@ def make_passes(features, cache=True):
         @jit
         def pair_surface_tension(i, j, d, r2, S, prm, own, sums):
             """sum_j F_ij over the fluid neighbours within the pair range (physics.surface_tension)."""
-            s_rho, a, f, xs, near, s_t = sums
+            s_rho, a, f, xs, near, s_t, s_d = sums
             r = np.sqrt(r2)
             f = axpy(f, pair_surface_force(r, prm.pair_range, prm.pair_strength) / r, d)
-            return s_rho, a, f, xs, near, s_t
+            return s_rho, a, f, xs, near, s_t, s_d
 
         @jit
         def rates_end(i, own, sums, S, prm, out):
             drho = out[0]  # one array per statement (sphnb.loops: unpacked arrays lose their stores)
             accel = out[1]
             xsph = out[2]
-            s_rho, a, f, xs, near, s_t = sums
+            s_rho, a, f, xs, near, s_t, s_d = sums
             if DENSITY:
                 drho[i] = 2.0 * own[1] * s_rho
             if MOMENTUM:
@@ -387,6 +391,8 @@ def make_passes(features, cache=True):
                     surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
                     u = add(u, shifting_velocity(surface, near, load(S.colour, i, DIM), s_t, prm.shift_strength,
                                                  prm.shift_cap))
+                if USE_DECLUMP:
+                    u = add(u, declumping_velocity(s_d, prm.declump_strength, prm.shift_cap))
                 store(xsph, i, u)
 
         if USE_PAIR_ST and MOMENTUM:

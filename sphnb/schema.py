@@ -233,6 +233,11 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "delta-SPH density diffusion coefficient delta; 0 is off. Continuity gains "
             "`delta h c0 sum_j V_j psi_ij . grad_i W_ij` with the hydrostatic part of the density difference "
             "removed (Molteni & Colagrossi 2009, Fourtakas et al. 2019)", Range(0, 1)),
+        Key("declumping", "number", 1.0,
+            "declumping strength A; 0 is off. Fluid particles closer than 0.75 dx drift apart with "
+            "`-A h U sum_j [(W_ij/W(0.75 dx))^4 - 1] V_j grad_i W_ij` (capped at U), the anti-pairing part of "
+            "delta-plus SPH's shifting restricted to pairs below the spacing, free surfaces and spray included: "
+            "without it spray particles glue into pairs (the splash's smallest gap 0.008 dx)", Range(0, 50)),
         Key("shifting", "number", 0.0,
             "particle-shifting coefficient A; 0 is off. Particles drift with "
             "`-A h U sum_j [1 + 0.2 (W_ij/W(dx))^4] V_j grad_i W_ij` (U the reference speed; delta-plus SPH, "

@@ -46,10 +46,13 @@ SCHEMES = {
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }
 # what the free-surface options cost and buy, on top of the default limited scheme (free-slip
-# walls and the kernel correction): the default before them, and shifting with density diffusion
+# walls, the kernel correction, Verlet at CFL 0.6): the default before them, the one-evaluation
+# integrator at its own stable step, and shifting with density diffusion
 FREE_SURFACE_VARIANTS = {
     "limited, no slip, uncorrected": ["physics.scheme=riemann-limited", "tank.free_slip=false",
                                       "physics.kernel_correction=false"],
+    "limited, predictor-corrector at CFL 0.3": ["physics.scheme=riemann-limited",
+                                                "time.integrator=predictor-corrector", "time.cfl=0.3"],
     "limited + shifting + diffusion": ["physics.scheme=riemann-limited", "physics.shifting=4",
                                        "physics.density_diffusion=0.1"],
 }

@@ -34,6 +34,7 @@ c0 = 20.0
 scheme = "classic"
 alpha = 0.0
 xsph = 0.0
+declumping = 0.0
 shepard_interval = 0
 surface_tension = {sigma}
 surface_tension_model = "{model}"
@@ -54,8 +55,9 @@ def droplet(tmp_path, sigma=0.05, model="pairwise", end=0.17, cfl=0.15, integrat
 
 
 def test_pairwise_droplet_with_nothing_dissipative_keeps_its_total_energy(tmp_path):
-    """A free droplet with pairwise cohesion, zero gravity, classic scheme, no viscosity, XSPH
-    or Shepard steps, stretched by a mode-2 velocity field: kinetic, elastic and surface
+    """A free droplet with pairwise cohesion, zero gravity, classic scheme, no viscosity, XSPH,
+    declumping or Shepard steps (each moves particles or densities outside the equations' energy
+    exchange; declumping on, the monitor stopped it at step 1181, +5.5 %), stretched by a mode-2 velocity field: kinetic, elastic and surface
     (pair-potential) energy trade by tens of per cent of the initial kinetic energy over
     1550 steps, and their sum stays within 1 % of it (measured 0.02 %). Without the pair
     potential the monitor stopped this droplet at step 10 ("total energy grew by 325 %")."""

@@ -33,6 +33,7 @@ scheme = "riemann-limited"
 viscosity = 0.001
 alpha = 0.0
 xsph = 0.0
+declumping = 0.0
 shepard_interval = 0
 shifting = {shifting}
 [time]
@@ -72,7 +73,7 @@ def test_pairing_weight():
 
 def test_shifting_evens_out_a_disordered_lattice(tmp_path):
     """A lattice perturbed by +-0.3 dx that drifts uniformly: no pair force acts (v_ij = 0,
-    p = 0), so only the shift moves the particles relative to each other. With A = 4 it
+    p = 0), and declumping is off, so only the shift moves the particles relative to each other. With A = 4 it
     cut the spread of the kernel sums C_i from 0.039 to 0.0007 in 0.1 s (measured);
     with A = 1e-9 (the same compiled code, no shift to speak of) the configuration only
     translates. The velocities stay untouched."""
