@@ -25,7 +25,7 @@ from typing import NamedTuple
 
 import numba as nb
 
-from .jit import closure, term
+from .jit import closure, specialise, term
 import numpy as np
 
 from .vec import load, norm2, sub, take, wrap_separation
@@ -196,7 +196,7 @@ def make_sorter(dim):
         cell_start[0] = 0
         return -1, most
 
-    return counting_sort
+    return specialise(counting_sort, f"dim={dim}")
 
 
 @nb.njit(parallel=True, cache=True)
@@ -315,6 +315,9 @@ def make_neighbour_walk(dim, periodic):
                 count += np.int64((r2 < radius2) & (r2 > 0.0))
         return count
 
+    key = f"dim={dim},periodic={periodic}"
+    for fn in (row_span, wrap_row, row_range, walk):
+        specialise(fn, key)  # cached passes embed them: a name of their own per geometry
     return NeighbourWalk(RANGES, row_range, walk)
 
 

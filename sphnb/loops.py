@@ -35,7 +35,7 @@ import numpy as np
 from numba.core.caching import FunctionCache, NullCache
 
 from .grid import grid_lengths, make_neighbour_walk
-from .jit import FASTMATH
+from .jit import FASTMATH, specialise
 from .vec import load, norm2, sub, wrap_separation
 
 # scratch lists per thread: the neighbour list and the shorter list of the second sweep
@@ -75,8 +75,11 @@ class FeatureKeyedCache(FunctionCache):
 
 
 def disk_cached(dispatcher, tag):
-    """Give a dispatcher made with cache=True a FeatureKeyedCache under `tag`."""
+    """Give a dispatcher made with cache=True a FeatureKeyedCache under `tag`, and a name of
+    its own for `tag` (sphnb.jit.specialise: without it two cached specialisations could
+    share a symbol in one process)."""
     if getattr(dispatcher, "_cache", None) is not None and not isinstance(dispatcher._cache, NullCache):
+        specialise(dispatcher, tag)
         dispatcher._cache = FeatureKeyedCache(dispatcher.py_func, tag)
     return dispatcher
 

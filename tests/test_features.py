@@ -109,3 +109,35 @@ def test_shifting_on_grows_the_pair_terms(tmp_path):
     shifted, _, shifted_sums = compiled_pair(tmp_path / "b", config="validation/taylor_green")
     assert flops(shifted) > flops(plain)
     assert sums[4] == 0.0 and shifted_sums[4] > 0.0  # the kernel sum C_i
+
+
+def _compiled_names(features):
+    """The qualified names of the functions a feature set compiles on its own (the passes, the
+    time loop), and of those shared by every feature set of its geometry (the wall state, the
+    kicks, the neighbour walk that cached passes embed)."""
+    from sphnb.grid import make_neighbour_walk
+    from sphnb.integrate import make_integrator
+
+    it = make_integrator(make_passes(features))
+    own = {getattr(it, n).py_func.__qualname__ for n in ("evaluate", "advance", "initialise")}
+    own |= {getattr(it.passes, n).py_func.__qualname__ for n in ("fluid_rates", "momentum_rates", "continuity_rates")}
+    walk = make_neighbour_walk(features.dim, tuple(features.periodic))
+    geometry = {it.kick_drift.py_func.__qualname__, it.passes.wall_state.py_func.__qualname__,
+                walk.walk.py_func.__qualname__}
+    return own, geometry
+
+
+def test_every_specialisation_compiles_under_a_name_of_its_own():
+    """numba names a symbol after the module, qualified name and a per-process counter; two
+    specialisations from the same factory, compiled in two processes and loaded from the
+    disk cache into a third, could share a symbol, and the first loaded then served both
+    (measured: the limited splash ran the plain Riemann solver after the plain dam break).
+    Nothing is compiled here: the names are fixed when the factories run."""
+    base = features_for(case_from("splash", *COARSE_SPLASH))
+    own, geometry = _compiled_names(base)
+    assert len(own) == 6 and len(geometry) == 3
+    for other in (base._replace(scheme=1), base._replace(declumping=False)):
+        other_own, other_geometry = _compiled_names(other)
+        assert not own & other_own and geometry == other_geometry
+    periodic_own, periodic_geometry = _compiled_names(base._replace(periodic=(True, True)))
+    assert not (own | geometry) & (periodic_own | periodic_geometry)
