@@ -1,7 +1,7 @@
 """What each free-surface option costs per step: whole steps of one case with the option on and off.
 
     python benchmarks/option_cost.py [--case configs/splash.toml] [--rounds 8] [--steps 40] [--warm 0.45]
-                                     [--variants 0,6]
+                                     [--variants 0,1,2]
 
 Every variant is warmed to the same simulated time, then the variants take turns advancing
 `--steps` steps, `--rounds` times over, so that a slow spell of the shared machine lands on all
@@ -24,13 +24,14 @@ from sphnb.case import load_case  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
 
 VARIANTS = [
-    ("defaults (free slip, kernel correction)", []),
+    ("defaults (Verlet, free slip, kernel correction, declumping)", []),
+    ("predictor-corrector", ["time.integrator=predictor-corrector", "time.cfl=0.3"]),
+    ("no declumping", ["physics.declumping=0"]),
     ("no kernel correction", ["physics.kernel_correction=false"]),
     ("no-slip walls", ["tank.free_slip=false"]),
-    ("neither (the earlier default)", ["physics.kernel_correction=false", "tank.free_slip=false"]),
+    ("neither (the default before them)", ["physics.kernel_correction=false", "tank.free_slip=false"]),
     ("+ density diffusion 0.1", ["physics.density_diffusion=0.1"]),
     ("+ shifting 4", ["physics.shifting=4"]),
-    ("Verlet integrator", ["time.integrator=verlet"]),
 ]
 
 
