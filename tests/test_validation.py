@@ -17,8 +17,9 @@ def coarse(name, scheme, tmp_path):
 
 
 def test_hydrostatic_tank_coarse(tmp_path):
-    """dx = 0.04 m, t = 1.5 s: measured mean interior error 0.26 %, noise (standard deviation)
-    0.43 %, max 3.9 % of rho0 g H (without the kernel correction 0.9 to 1.0 %, noise 0.8 %)."""
+    """dx = 0.04 m, t = 1.5 s: measured mean interior error 0.22 % (0.26 % with the
+    predictor-corrector at CFL 0.3), max under 5 % of rho0 g H (without the kernel correction
+    0.9 to 1.0 %, noise 0.8 %)."""
     m = coarse("hydrostatic", "riemann-limited", tmp_path)
     assert m["pressure_error_mean"] < 0.004
     assert m["pressure_noise"] < 0.006
@@ -27,20 +28,24 @@ def test_hydrostatic_tank_coarse(tmp_path):
 
 
 def test_dam_break_front_against_martin_moyce_coarse(tmp_path):
-    """a/dx = 20 with free-slip walls: the front runs ahead of the experiment (RMS 10.4 % of the
-    data range, bias +0.25 a), and delayed by T = 0.22 (25 ms, the gate) it fits the data to 1.3 %;
-    the residual column height RMS is 0.023 (0.063 with the old no-slip walls)."""
+    """a/dx = 20 with free-slip walls: the front runs ahead of the experiment (RMS 11.0 % of the
+    data range, bias +0.26 a), and delayed by T = 0.23 (26 ms, the gate) it fits the data to 1.3 %;
+    the residual column height RMS is 0.017 (0.063 with the old no-slip walls). Declumping keeps
+    every fluid pair at least 0.69 dx apart (0.31 dx without it, 0.21 with the predictor-corrector)."""
     m = coarse("dam_break", "riemann-limited", tmp_path)
     assert m["front_rms_relative_delayed"] < 0.02
     assert 0.1 < m["front_best_delay_T"] < 0.35
-    assert m["height_rms"] < 0.035
+    assert m["height_rms"] < 0.025
     assert m["front_mean_bias"] > 0.1  # a frictionless, instantly released column leads
+    assert m["min_gap_over_dx"] > 0.6
 
 
 def test_splash_checks_coarse(tmp_path):
     """dx = 0.04 m: exact free fall, mass exact (to the rounding of its sum), area drift 0.28 %, early crater
-    penetration at 0.87 of half the impact speed (Berberovic et al.: about 1)."""
+    penetration at 0.86 of half the impact speed (Berberovic et al.: about 1), every fluid pair at
+    least 0.60 dx apart (declumping)."""
     m = coarse("splash", "riemann-limited", tmp_path)
+    assert m["min_gap_over_dx"] > 0.5
     assert m["free_fall_error_per_spacing"] < 1e-6
     assert m["mass_drift"] < 1e-12  # per-particle masses never change; only the sum rounds
     assert m["area_drift_max"] < 0.005
