@@ -384,11 +384,16 @@ def make_integrator(passes, cache=True):
         if MOMENTS:
             volume_moments(S, prm, g, (W.colour,), nbr)
 
+    # the pass that computes the acceleration: Verlet's momentum half, or the fused loop of the
+    # predictor-corrector, which computes drho in the same sweep
+    force_rates = momentum_rates if VERLET else fluid_rates
+
     @jit
     def momentum(P, W, prm, g, nbr):
-        """Acceleration and position-correction velocity (Verlet's first pass), after `prepare`."""
+        """Acceleration and position-correction velocity (with the predictor-corrector also
+        drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
-        momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+        force_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
             csf_acceleration(S, prm, g, (P.acc,), nbr)
 
@@ -402,14 +407,9 @@ def make_integrator(passes, cache=True):
         """All rates at the current (sorted) state: `prepare`, then the fused pair loop and [the
         CSF acceleration], or, for Verlet, its two passes at this one state."""
         prepare(P, W, prm, g, nbr)
+        momentum(P, W, prm, g, nbr)
         if VERLET:
-            momentum(P, W, prm, g, nbr)
             continuity(P, W, prm, g, nbr)
-        else:
-            S = fields(P, W)
-            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
-            if CSF:
-                csf_acceleration(S, prm, g, (P.acc,), nbr)
 
     @jit
     def shepard_reset(P, W, prm, g, nbr):
