@@ -359,7 +359,7 @@ def make_passes(features, cache=True):
                 if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
                     near = near or (k_j == FLUID and at_free_surface(S.colour[j, DIM], DIM))
                     s_t = axpy(s_t, vol_j * shifting_pair_weight(w, prm.w_dx), grad)
-            if USE_DECLUMP and k_j == FLUID and r2 < prm.declump_r2:  # a pair below 0.75 dx
+            if USE_DECLUMP and k_j == FLUID and r2 < prm.declump_r2:  # below 0.75 dx (method.md, "Declumping")
                 s_d = axpy(s_d, vol_j * declumping_weight(wendland_w(r, prm.h, prm.a_d), prm.w_declump), grad)
             return s_rho, a, f, xs, near, s_t, s_d
 

@@ -218,3 +218,12 @@ def _wrap_separation(d, lengths, periodic):
 def norm(a):
     """|a| (Python side)."""
     return math.sqrt(norm2(a))
+
+
+@term
+def capped(a, cap):
+    """`a` scaled down to length `cap` where it is longer (the shifting and declumping caps)."""
+    a2 = norm2(a)
+    if a2 > cap * cap:
+        return scale(cap / np.sqrt(a2), a)
+    return a

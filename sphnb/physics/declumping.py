@@ -15,10 +15,8 @@ XSPH): mass and momentum are untouched. Monaghan's artificial stress, which repe
 under tension, was measured and left out: on the splash it took the smallest gap from
 0.008 dx only to 0.023 dx, the glued pairs being at p = 0.
 """
-import numpy as np
-
 from ..jit import term as jit
-from ..vec import scale, norm2
+from ..vec import capped, scale
 
 #: pairs closer than this share of the lattice spacing are pushed apart
 DECLUMP_DISTANCE = 0.75
@@ -36,8 +34,4 @@ def declumping_weight(w, w_near):
 @jit
 def declumping_velocity(weighted_grad, strength, cap):
     """-A h U sum_j [...] V_j grad W (strength = A h U), capped at `cap` = U."""
-    u = scale(-strength, weighted_grad)
-    u2 = norm2(u)
-    if u2 > cap * cap:
-        u = scale(cap / np.sqrt(u2), u)
-    return u
+    return capped(scale(-strength, weighted_grad), cap)

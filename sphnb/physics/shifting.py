@@ -10,10 +10,8 @@ velocity above with A = 4.) It scales with U everywhere, not with the local spee
 stagnation points are shifted too. Near a free surface (the particle or a fluid neighbour
 flagged by `at_free_surface`) only the part along the surface is kept: the surface neither
 swells nor shrinks."""
-import numba as nb
-import numpy as np
 
-from ..vec import axpy, dot, norm2, scale
+from ..vec import axpy, capped, dot, norm2, scale
 
 from ..jit import term as jit
 
@@ -55,7 +53,4 @@ def shifting_velocity(at_surface, near_surface, grad_c, weighted_grad, strength,
         g2 = norm2(grad_c)
         if g2 > 0.0:
             u = axpy(u, -dot(u, grad_c) / g2, grad_c)
-    u2 = norm2(u)
-    if u2 > cap * cap:
-        u = scale(cap / np.sqrt(u2), u)
-    return u
+    return capped(u, cap)
