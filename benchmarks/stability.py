@@ -3,6 +3,7 @@
     python benchmarks/stability.py cfl [--cfl 0.3,0.4,...] [--schemes ...] [--set KEY=VALUE ...]
     python benchmarks/stability.py long        # hydrostatic tank 20 s, splash 10 s
     python benchmarks/stability.py impacts     # fast droplets, strong cohesion, high Mach, disorder
+    python benchmarks/stability.py still       # a fluid at rest under pressure: what each scheme stirs up
 
 For every scheme and CFL number the validation driver (sphnb.validation) runs the
 dam break at a/dx = 20 (to T = 3) and the coarse splash (dx = 0.04 m, to 0.6 s).
@@ -185,9 +186,56 @@ def impacts(out):
     return rows
 
 
+# (label, overrides) of the `still` runs: the three schemes, then the additions that act on
+# particle order or density, on the default scheme
+STILL_VARIANTS = [
+    ("riemann-limited (default)", []),
+    ("riemann", ["physics.scheme=\"riemann\""]),
+    ("classic", ["physics.scheme=\"classic\""]),
+    ("limited, no kernel correction", ["physics.kernel_correction=false"]),
+    ("limited + density diffusion 0.1", ["physics.density_diffusion=0.1"]),
+    ("limited, unperturbed", ["lattice.perturbation=0.0"]),
+]
+STILL_TIMES = (0.1, 0.2, 0.5, 1.0)
+
+
+def still(out, spacings=(0.02, 0.01)):
+    """configs/validation/pressurised_box.toml for every variant and spacing: the rms speed at
+    STILL_TIMES and the change of the total energy (dissipated, or lost by the stored
+    energy) against the kinetic energy released."""
+    import h5py
+
+    rows = []
+    for dx in spacings:
+        for label, overrides in STILL_VARIANTS:
+            tag = f"{label.split(' ')[0]}_{len(rows)}"
+            status, case, path, wall, steps = run_case("validation/pressurised_box.toml",
+                                                        [f"lattice.spacing={dx}"] + overrides, out / tag)
+            speeds, kinetic, released = {}, 0.0, 0.0
+            with h5py.File(path, "r") as h5:
+                fr = h5["frames"]
+                names = sorted(fr)
+                e0 = float(fr[names[0]].attrs["elastic_energy"])
+                for name in names:
+                    t = float(fr[name].attrs["t"])
+                    for ts in STILL_TIMES:
+                        if abs(t - ts) < 1e-9:
+                            v = fr[name]["v"][...][fr[name]["kind"][...] == 0]
+                            speeds[ts] = float(np.sqrt(np.mean(np.sum(v ** 2, 1))))
+                last = fr[names[-1]].attrs
+                kinetic = float(last["kinetic_energy"])
+                released = e0 - float(last["elastic_energy"])
+            rows.append({"variant": label, "dx": dx, "status": status, "steps": steps, "wall_s": wall,
+                         "rms_speed": {str(k): v for k, v in speeds.items()},
+                         "kinetic_end": kinetic, "elastic_released": released})
+            print(f"dx {dx:5.3f} {label:34s} " + " ".join(f"{speeds.get(ts, math.nan):.1e}" for ts in STILL_TIMES)
+                  + f"  K {kinetic:.3g}  stored energy released {released:.3g} J/m  {status[:60]}", flush=True)
+    return rows
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("what", choices=["cfl", "long", "impacts"])
+    ap.add_argument("what", choices=["cfl", "long", "impacts", "still"])
     ap.add_argument("--cfl", default="0.3,0.4,0.5,0.6,0.8,1.0")
     ap.add_argument("--schemes", default=",".join(SCHEMES))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
@@ -211,6 +259,21 @@ def main():
                 cells.append(v.split(" (")[0][:140] if isinstance(v, str) else f"{v:.3g}" if isinstance(v, float)
                              else str(v))
             print(f"| {r['run']} | " + " | ".join(cells) + " |")
+        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+        Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
+        print(f"JSON: {a.json}")
+        return
+    if a.what == "still":
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = still(Path(tmp))
+        print()
+        print("| dx (m) | variant | " + " | ".join(f"rms speed t = {t:g} s (m/s)" for t in STILL_TIMES) +
+              " | kinetic energy at 1 s (J/m) | stored energy released (J/m) |")
+        print("|---|---|" + "---|" * (len(STILL_TIMES) + 2))
+        for r in rows:
+            print(f"| {r['dx']:g} | {r['variant']} | " +
+                  " | ".join(f"{r['rms_speed'].get(str(t), math.nan):.2e}" for t in STILL_TIMES) +
+                  f" | {r['kinetic_end']:.3g} | {r['elastic_released']:.3g} |")
         Path(a.json).parent.mkdir(parents=True, exist_ok=True)
         Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
         print(f"JSON: {a.json}")

@@ -40,6 +40,11 @@ RHO_LOW, RHO_HIGH = 0.7, 1.5
 # total, so a rise means an instability (the classic scheme at CFL 0.5 gained 9 % in the dam
 # break and still looked healthy otherwise)
 ENERGY_GROWTH_LIMIT = 0.05
+# ... and never less than this share of the acoustic energy scale sum m c0^2: the round-off of
+# the elastic energy, a difference of terms of order B / rho0 per unit mass. A fluid at rest
+# under pressure has no energy that drives a flow, and without this floor 1e-12 J/m of
+# round-off stopped it (the pressurised box of benchmarks/stability.py still)
+ENERGY_ROUND_OFF = 1e-10
 # a case that would need more steps than this is refused: its time step is absurdly small
 MAX_STEPS = 10 ** 10
 # ... and one asking for more frames or checkpoints than this (an interval far too small)
@@ -472,7 +477,7 @@ class Simulation:
         if self.features.surface_tension:
             scale += self.case.physics.surface_tension * surface_length(s.particles, s.work, prm, self.passes,
                                                                          self.grid_params)
-        return scale
+        return max(scale, ENERGY_ROUND_OFF * float(np.sum(s.m[f])) * prm.c0 ** 2)
 
     def _check_energy(self):
         """Stop when the total energy has grown beyond ENERGY_GROWTH_LIMIT of the energy that
