@@ -223,21 +223,18 @@ def test_repulsive_boundary_particles_hold_the_fluid(tmp_path):
     assert np.abs(f["v"][fluid]).max() < 0.5
 
 
-@pytest.mark.parametrize("perturbation", [0.0, 0.001])
-def test_a_fluid_at_rest_under_pressure_stays_at_rest(perturbation, tmp_path):
-    """The pressurised box (uniform p = 10 kPa, no gravity, periodic): nothing should move.
-
-    Unperturbed, every scheme keeps it exactly at rest, and the energy monitor must not stop it:
-    a fluid at rest has no driving energy, and before its round-off floor the monitor stopped
-    the box at step 291 over 1e-12 J/m. Nudged by 1e-3 dx, the plain Riemann solver's
-    dissipation holds the lattice (measured rms speed 2e-5 m/s at dx = 0.02 m; the limited and
-    classic schemes let the lattice release stored energy as 0.03 m/s of noise within 0.2 s,
-    docs/stability.md)."""
-    case = case_from("validation/pressurised_box", "lattice.spacing=0.05", "time.end=0.3",
-                     f"lattice.perturbation={perturbation}", 'physics.scheme="riemann"')
+def test_a_fluid_at_rest_under_pressure_is_not_stopped_by_the_energy_monitor(tmp_path):
+    """The pressurised box (uniform p = 10 kPa, no gravity, periodic) unperturbed: nothing
+    moves, and the energy monitor must not stop it. A fluid at rest has no driving energy, and
+    before the monitor's round-off floor it stopped this box over 1e-12 J/m (step 291 at
+    dx = 0.02 m). Nudged, the default scheme does not keep it at rest: docs/stability.md and
+    `benchmarks/stability.py still`. The settings give the feature set of test_diffusion's box,
+    so nothing new is compiled."""
+    case = case_from("validation/pressurised_box", "lattice.spacing=0.05", "time.end=0.5",
+                     "lattice.perturbation=0.0", "physics.alpha=0", "physics.shepard_interval=0",
+                     "physics.density_diffusion=0.1")
     sim = run(case, tmp_path)
-    assert sim.state.t == pytest.approx(0.3)
+    assert sim.state.t == pytest.approx(0.5)
     f = read_frame(sim.run_path, -1)
     v = f["v"][f["kind"] == FLUID]
-    rms = np.sqrt(np.mean(np.sum(v ** 2, 1)))
-    assert rms < (1e-12 if perturbation == 0.0 else 1e-3)
+    assert np.sqrt(np.mean(np.sum(v ** 2, 1))) < 1e-12
