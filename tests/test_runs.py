@@ -224,15 +224,14 @@ def test_repulsive_boundary_particles_hold_the_fluid(tmp_path):
 
 
 def test_a_fluid_at_rest_under_pressure_is_not_stopped_by_the_energy_monitor(tmp_path):
-    """The pressurised box (uniform p = 10 kPa, no gravity, periodic) unperturbed: nothing
-    moves, and the energy monitor must not stop it. A fluid at rest has no driving energy, and
-    before the monitor's round-off floor it stopped this box over 1e-12 J/m (step 291 at
-    dx = 0.02 m). Nudged, the default scheme does not keep it at rest: docs/stability.md and
-    `benchmarks/stability.py still`. The settings give the feature set of test_diffusion's box,
-    so nothing new is compiled."""
-    case = case_from("validation/pressurised_box", "lattice.spacing=0.05", "time.end=0.5",
-                     "lattice.perturbation=0.0", "physics.alpha=0", "physics.shepard_interval=0",
-                     "physics.density_diffusion=0.1")
+    """A periodic box at rest at a uniform 10 kPa, no gravity: nothing moves, and the energy
+    monitor must not stop it. A fluid at rest has no driving energy, and before the monitor's
+    round-off floor it stopped such a box over 1e-12 J/m (configs/validation/pressurised_box.toml
+    at step 291). Nudged, the default scheme does not keep it at rest: docs/stability.md and
+    `benchmarks/stability.py still`. The Taylor-Green case with no vortex gives the box with a
+    feature set the suite compiles anyway."""
+    case = case_from("validation/taylor_green", "lattice.spacing=0.05", "fluid.0.amplitude=0.0",
+                     "physics.background_pressure=10000.0", "time.end=0.5")
     sim = run(case, tmp_path)
     assert sim.state.t == pytest.approx(0.5)
     f = read_frame(sim.run_path, -1)
