@@ -769,6 +769,14 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
 
     _check_geometry(source, tank, lattice, h, fluids, droplets)
     _check_size(source, tank, lattice, h)
+    pair_range = physics.surface_tension_range * h
+    if (physics.surface_tension > 0 and physics.surface_tension_model == SurfaceTensionModel.PAIRWISE
+            and not pair_range > lattice.nearest_spacing):
+        physics_table.fail(
+            f"physics.surface_tension_range = {physics.surface_tension_range!r} gives a pair range of "
+            f"{_g(pair_range)} m, not beyond the nearest spacing {_g(lattice.nearest_spacing)} m: no pair "
+            f"would feel the force; raise it above {_g(lattice.nearest_spacing / h)}"
+        )
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
         physics_table.fail(
             f"physics.background_pressure = {physics.background_pressure!r} needs a flow without a free "
