@@ -18,9 +18,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import make_grid_spec, wrap_into_period
-from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, LatticeKind, VelocityField, WallModel
+from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, LatticeKind, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_density, tait_stiffness
 from .physics.kernel import SUPPORT
+from .physics.surface_tension import pair_bulk_pressure, pair_strength
 
 
 @dataclass
@@ -180,7 +181,9 @@ def taylor_green_pressure(amplitude, rho0, lower, width, p):
 
 def block_density(case, block, p):
     """Initial density of a fluid block: hydrostatic under gravity, the Tait density of
-    the Taylor-Green pressure for that field, rho0 otherwise."""
+    the Taylor-Green pressure for that field, otherwise that of the cohesion pressure (rho0
+    without pairwise surface tension). A hydrostatic block does not add the cohesion pressure
+    (18 Pa in the paper's pool, against 9.8 kPa at its floor)."""
     ph = case.physics
     if block.hydrostatic and ph.gravity[1] < 0.0:
         return hydrostatic_block_density(case, p[:, 1], block.upper[1])
@@ -188,7 +191,8 @@ def block_density(case, block, p):
         b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
         width = block.upper[0] - block.lower[0]
         return tait_density(taylor_green_pressure(block.amplitude, ph.rho0, block.lower, width, p), ph.rho0, b, ph.gamma)
-    return np.full(len(p), ph.rho0)
+    rho = tait_density(cohesion_pressure(case), ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma)
+    return np.full(len(p), float(rho))
 
 
 def block_velocity(block, p):
@@ -199,6 +203,38 @@ def block_velocity(block, p):
         centre = 0.5 * (np.asarray(block.lower) + np.asarray(block.upper))
         return linear_velocity(block.velocity, block.velocity_gradient, centre, p)
     return np.tile(np.asarray(block.velocity, float), (len(p), 1))
+
+
+def case_pair_strength(case):
+    """The pairwise strength s of the case's sigma (0 with CSF or without surface tension)."""
+    ph = case.physics
+    if ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
+        return 0.0
+    return pair_strength(ph.surface_tension, ph.surface_tension_calibration, case.lattice.kind,
+                         case.lattice.spacing, case.particle_area, ph.surface_tension_range * case.h)
+
+
+def cohesion_pressure(case):
+    """The equation-of-state pressure that holds off the pairwise model's cohesion in a body at
+    rest: minus the pairs' share of the bulk pressure (physics.surface_tension.pair_bulk_pressure;
+    15.9 sigma / R_range on the Laplace case's lattice at R_range = 2h); 0 for the other models.
+    Started at rho0, a pairwise body has nothing to hold its cohesion: it contracts and rings."""
+    ph = case.physics
+    if ph.surface_tension <= 0.0 or ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
+        return 0.0
+    return -pair_bulk_pressure(case_pair_strength(case), case.lattice.kind, case.lattice.spacing,
+                               case.particle_area, ph.surface_tension_range * case.h)
+
+
+def droplet_density(case, droplet):
+    """The density at which a droplet at rest is in mechanical equilibrium: the Tait density of
+    its Laplace pressure sigma (d - 1) / R plus the cohesion pressure; rho0 without surface
+    tension."""
+    ph = case.physics
+    if ph.surface_tension <= 0.0:
+        return ph.rho0
+    p = ph.surface_tension * (case.dimension - 1) / droplet.radius + cohesion_pressure(case)
+    return float(tait_density(p, ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma))
 
 
 def build_scene(case):
@@ -214,7 +250,7 @@ def build_scene(case):
         p = droplet_particles(case, drop)
         xs.append(p)
         vs.append(linear_velocity(drop.velocity, drop.velocity_gradient, drop.centre, p))
-        rhos.append(np.full(len(p), ph.rho0))
+        rhos.append(np.full(len(p), droplet_density(case, drop)))
     x = np.concatenate(xs)
     if case.lattice.perturbation > 0.0:  # a disordered start (stress tests), reproducible by seed
         rng = np.random.default_rng(case.lattice.seed)

@@ -24,11 +24,11 @@ from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .params import make_params
 from .passes import make_passes
 from .physics.eos import tait_pressure
-from .physics.surface_tension import csf_applied_sigma, pair_strength
+from .physics.surface_tension import csf_applied_sigma
 from .physics.timestep import capillary_limit, pair_stiffness_limit, viscous_limit
 from .physics.walls import DUMMY_PENETRATION, REPULSIVE_PENETRATION
 from .probes import frame_probe_values
-from .scene import build_scene
+from .scene import build_scene, case_pair_strength
 from .state import CHECKPOINT_ARRAYS, State, neighbour_capacity
 
 # sane density bounds (ratio to rho0) watched every step
@@ -69,15 +69,6 @@ def applied_surface_tension(case):
     if ph.surface_tension_model == SurfaceTensionModel.CSF:
         return csf_applied_sigma(ph.surface_tension)
     return ph.surface_tension
-
-
-def case_pair_strength(case):
-    """The pairwise strength s of the case's sigma (0 with CSF or without surface tension)."""
-    ph = case.physics
-    if ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
-        return 0.0
-    return pair_strength(ph.surface_tension, ph.surface_tension_calibration, case.lattice.kind,
-                         case.lattice.spacing, case.particle_area, ph.surface_tension_range * case.h)
 
 
 def time_step_limits(case, fluid_mass, strength):

@@ -124,6 +124,17 @@ def sigma_per_strength_mean_field(number_density, range_r):
     return MEAN_FIELD_2D * nr2 * nr2
 
 
+def pair_bulk_pressure(strength, lattice_kind, spacing, particle_area, range_r):
+    """The pair force's share of the mechanical pressure inside a body on the lattice (2-D):
+    P = (n / 2d) sum_j r_j F(r_j), n = 1 / particle area, F > 0 repulsive (the virial). Negative:
+    the pairs pull the bulk together, and at rest the equation of state must push back with
+    sigma / R - P (about -6.4 sigma / R_range for the paper's range)."""
+    d = lattice_offsets(lattice_kind, spacing, range_r)
+    r = np.hypot(d[:, 0], d[:, 1])
+    force = strength * np.cos(1.5 * math.pi * r / range_r)
+    return float(np.sum(r * force)) / (4.0 * particle_area)
+
+
 def pair_strength(sigma, calibration, lattice_kind, spacing, particle_area, range_r):
     """The pair strength s (force per pair per unit depth in 2-D) that gives sigma."""
     if sigma == 0.0:
