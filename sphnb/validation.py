@@ -186,23 +186,57 @@ def pair_virial_pressure(f, mask, case, strength):
 
 
 def laplace_metrics(path, case):
-    """sigma recovered from the pressure jump (dp = sigma/R in 2-D) and the spurious speed."""
+    """sigma recovered from the pressure jump dp = sigma / R (2-D) and the spurious speed.
+
+    dp is the droplet's core pressure less that of the flat slab (the case's fluid block, if it
+    has one; else 0), both averaged over the frames of the second half of the run: the Laplace
+    law is the difference between a curved and a flat interface of the same model, and a single
+    frame carries a few per cent of acoustic ringing. The older estimate, the droplet's core
+    equation-of-state pressure plus the pair-force virial at the last frame, is kept as
+    `sigma_virial` (for CSF it is the core pressure alone)."""
     from .output import read_run_attrs
 
-    t, f = list(frames(path))[-1]
+    drop = case.droplets[0]
+    radius = drop.radius
+    slab = case.fluids[0] if case.fluids else None
+    split = 0.5 * (slab.upper[1] + drop.centre[1] - radius) if slab is not None else -math.inf
+    all_frames = list(frames(path))
+    t_end = all_frames[-1][0]
+    dps, drop_p, slab_p = [], [], []
+    for t, f in all_frames:
+        if t < 0.5 * t_end:
+            continue
+        fl = _fluid(f)
+        in_drop = fl & (f["x"][:, 1] > split)
+        c = _droplet_centroid(f, in_drop)
+        core = in_drop & (np.linalg.norm(f["x"] - c, axis=1) < 0.5 * radius)
+        p_drop = float(np.mean(f["p"][core])) if np.any(core) else math.nan
+        p_slab = 0.0
+        if slab is not None:
+            mid, half = 0.5 * (slab.lower[1] + slab.upper[1]), 0.25 * (slab.upper[1] - slab.lower[1])
+            flat = fl & (f["x"][:, 1] < split) & (np.abs(f["x"][:, 1] - mid) < half)
+            p_slab = float(np.mean(f["p"][flat])) if np.any(flat) else math.nan
+        drop_p.append(p_drop)
+        slab_p.append(p_slab)
+        dps.append(p_drop - p_slab)
+    t, f = all_frames[-1]
     fl = _fluid(f)
-    c = _droplet_centroid(f, fl)
-    r = np.linalg.norm(f["x"] - c, axis=1)
-    radius = case.droplets[0].radius
-    core = fl & (r < 0.5 * radius)
+    in_drop = fl & (f["x"][:, 1] > split)
+    c = _droplet_centroid(f, in_drop)
+    core = in_drop & (np.linalg.norm(f["x"] - c, axis=1) < 0.5 * radius)
     p_eos = float(np.mean(f["p"][core])) if np.any(core) else math.nan
-    dp = p_eos
+    dp_virial = p_eos
     strength = float(read_run_attrs(path).get("pair_strength", 0.0))
     if case.physics.surface_tension_model == SurfaceTensionModel.PAIRWISE and strength > 0 and np.any(core):
-        dp = p_eos + float(np.mean(pair_virial_pressure(f, core, case, strength)))
+        dp_virial = p_eos + float(np.mean(pair_virial_pressure(f, core, case, strength)))
     sigma = case.physics.surface_tension
+    dp = float(np.mean(dps)) if dps else math.nan
     return {"sigma_recovered": dp * radius, "sigma_error": abs(dp * radius / sigma - 1.0),
-            "eos_pressure": p_eos, "spurious_speed": float(np.max(np.linalg.norm(f["v"][fl], axis=1))),
+            "sigma_virial": dp_virial * radius, "eos_pressure": p_eos,
+            "core_pressure_mean": float(np.mean(drop_p)) if drop_p else math.nan,
+            "flat_pressure_mean": float(np.mean(slab_p)) if slab_p else math.nan,
+            "spurious_speed": float(np.max(np.linalg.norm(f["v"][fl], axis=1))),
+            "capillary_speed": math.sqrt(sigma / (case.physics.rho0 * radius)),
             "core_particles": int(np.count_nonzero(core)), "t": t}
 
 
