@@ -378,13 +378,15 @@ CASES = {
                  "classic": ["physics.scheme=classic"]},
         description="|max|u| / (U e^(bt)) - 1| at t = 2 (classic without artificial viscosity)"),
     "laplace": ValidationCase(
-        "laplace", "validation/laplace.toml", laplace_metrics, "sigma_error", 0.05,
-        _res([0.02, 0.01, 0.005]),
+        "laplace", "validation/laplace.toml", laplace_metrics, "sigma_error", 0.02,
+        _res([0.01, 0.005, 0.0025]),  # R/dx = 15, 30, 60
         schemes={"pairwise": ["physics.surface_tension_model=pairwise"],
                  "pairwise mean-field": ["physics.surface_tension_model=pairwise",
                                          "physics.surface_tension_calibration=mean-field"],
+                 "pairwise, range 2h": ["physics.surface_tension_model=pairwise", "physics.surface_tension_range=2.0"],
                  "csf": ["physics.surface_tension_model=csf"]},
-        description="|sigma from dp R / sigma - 1|"),
+        description="|sigma from (dp_droplet - dp_flat) R / sigma - 1|",
+        extra=("spurious_speed", "sigma_virial")),
     "oscillating_droplet": ValidationCase(
         "oscillating_droplet", "validation/oscillating_droplet.toml", oscillation_metrics, "period_error", 0.05,
         _res([0.01, 0.0075, 0.005]),

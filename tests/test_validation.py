@@ -96,8 +96,9 @@ def test_dam_break_target_classic(tmp_path):
 
 @pytest.mark.slow
 def test_laplace_target_csf(tmp_path):
-    """R/dx = 15, CSF: measured sigma error 1.6 %; target 5 %."""
-    assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.05
+    """R/dx = 15, CSF, against the flat slab over the second half of 2 s: measured sigma error
+    0.55 % (issue 12's target 2 %; 3.2 % at R/dx = 30 and 10.9 % at 60 are not met)."""
+    assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.02
 
 
 @pytest.mark.slow
