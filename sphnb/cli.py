@@ -214,7 +214,8 @@ def check(case_file, overrides):
         f"smoothing     h = {case.h:.9g} m (h/dx = {case.h / case.nearest_spacing:.3f}), support {2 * case.h:.6g} m",
         f"sound speed   c0 = {case.physics.c0:.6g} m/s ({'10 x reference speed ' + format(case.reference_speed, '.4g') + ' m/s' if case.physics.c0_auto else 'given'})",
         f"scheme        {case.physics.scheme}, alpha {case.physics.alpha:g}, xsph {case.physics.xsph:g}, Shepard every {case.physics.shepard_interval} steps",
-        f"surface tens. sigma = {case.physics.surface_tension:g} N/m -> pair strength s = {sim.st_strength:.6g} ({case.physics.surface_tension_calibration})" if case.physics.surface_tension else "surface tens. off",
+        _surface_tension_line(case, sim),
+        _free_surface_line(case),
         f"time step     {'fixed' if case.time.dt else 'adaptive, initially'} {dt:.4g} s; limits: {limits}",
         f"steps         about {sim.expected_steps()} to t = {case.time.end:g} s",
         f"output        {sim.out_dir}: {len(case.output.times)} listed frame times" + (f", every {case.output.interval:g} s" if case.output.interval else ""),
@@ -224,6 +225,32 @@ def check(case_file, overrides):
         sampled += [f"gauge {g.name} at x = {g.x:g} m" for g in case.gauges]
         lines.append(f"sampled       {'; '.join(sampled)}")
     click.echo("\n".join(lines))
+
+
+def _surface_tension_line(case, sim):
+    from .options import SurfaceTensionModel
+    from .solver import applied_surface_tension
+
+    ph = case.physics
+    if not ph.surface_tension:
+        return "surface tens. off"
+    if ph.surface_tension_model == SurfaceTensionModel.PAIRWISE:
+        return (f"surface tens. sigma = {ph.surface_tension:g} N/m, pairwise, range {ph.surface_tension_range:g} h "
+                f"-> pair strength s = {sim.st_strength:.6g} ({ph.surface_tension_calibration})")
+    return (f"surface tens. sigma = {ph.surface_tension:g} N/m, {ph.surface_tension_model} "
+            f"(applies {applied_surface_tension(case):.6g} N/m with its free-surface factor)")
+
+
+def _free_surface_line(case):
+    """The options that act on particle order and walls, as the run will use them."""
+    ph = case.physics
+
+    def strength(value):
+        return f"{value:g}" if value else "off"
+    return (f"corrections   kernel correction {'on' if ph.kernel_correction else 'off'}, declumping "
+            f"{strength(ph.declumping)}, shifting {strength(ph.shifting)}, density diffusion "
+            f"{strength(ph.density_diffusion)}; {'free-slip' if case.tank.free_slip else 'no-slip'} walls; "
+            f"{case.time.integrator} at CFL {case.time.cfl:g}")
 
 
 @main.command()

@@ -82,6 +82,11 @@ def test_check_prints_the_plan():
     r = invoke("check", SPLASH)
     assert r.exit_code == 0, r.output
     assert "10401 fluid" in r.output and "c0 = 36.5262" in r.output and "steps" in r.output
+    assert "pairwise, range 1 h -> pair strength s = 0.126379" in r.output
+    assert "declumping 2, shifting off" in r.output and "free-slip walls; verlet at CFL 0.6" in r.output
+    r = invoke("check", SPLASH, "--set", "physics.surface_tension_model=csf")
+    assert r.exit_code == 0, r.output
+    assert "csf (applies 0.139776 N/m with its free-surface factor)" in r.output  # 1.92 sigma
 
 
 def test_run_resume_info_and_refusals(tmp_path):
