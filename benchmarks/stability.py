@@ -203,34 +203,34 @@ def still(out, spacings=(0.02, 0.01)):
     """configs/validation/pressurised_box.toml for every variant and spacing: the rms speed at
     STILL_TIMES and the change of the total energy (dissipated, or lost by the stored
     energy) against the kinetic energy released."""
-    import h5py
-
     rows = []
     for dx in spacings:
         for label, overrides in STILL_VARIANTS:
             tag = f"{label.split(' ')[0]}_{len(rows)}"
             status, case, path, wall, steps = run_case("validation/pressurised_box.toml",
                                                         [f"lattice.spacing={dx}"] + overrides, out / tag)
-            speeds, kinetic, released = {}, 0.0, 0.0
-            with h5py.File(path, "r") as h5:
-                fr = h5["frames"]
-                names = sorted(fr)
-                e0 = float(fr[names[0]].attrs["elastic_energy"])
-                for name in names:
-                    t = float(fr[name].attrs["t"])
-                    for ts in STILL_TIMES:
-                        if abs(t - ts) < 1e-9:
-                            v = fr[name]["v"][...][fr[name]["kind"][...] == 0]
-                            speeds[ts] = float(np.sqrt(np.mean(np.sum(v ** 2, 1))))
-                last = fr[names[-1]].attrs
-                kinetic = float(last["kinetic_energy"])
-                released = e0 - float(last["elastic_energy"])
+            speeds, first, last = {}, None, None
+            for t, f in frames(path):
+                first = first or f["attrs"]
+                last = f["attrs"]
+                for ts in STILL_TIMES:
+                    if abs(t - ts) < 1e-9:
+                        v = f["v"][f["kind"] == 0]
+                        speeds[ts] = float(np.sqrt(np.mean(np.sum(v ** 2, 1))))
+            kinetic = float(last["kinetic_energy"])
+            released = float(first["elastic_energy"]) - float(last["elastic_energy"])
             rows.append({"variant": label, "dx": dx, "status": status, "steps": steps, "wall_s": wall,
                          "rms_speed": {str(k): v for k, v in speeds.items()},
                          "kinetic_end": kinetic, "elastic_released": released})
             print(f"dx {dx:5.3f} {label:34s} " + " ".join(f"{speeds.get(ts, math.nan):.1e}" for ts in STILL_TIMES)
                   + f"  K {kinetic:.3g}  stored energy released {released:.3g} J/m  {status[:60]}", flush=True)
     return rows
+
+
+def write_json(path, rows):
+    Path(path).parent.mkdir(parents=True, exist_ok=True)
+    Path(path).write_text(json.dumps(rows, indent=1, default=float))
+    print(f"JSON: {path}")
 
 
 def main():
@@ -259,9 +259,7 @@ def main():
                 cells.append(v.split(" (")[0][:140] if isinstance(v, str) else f"{v:.3g}" if isinstance(v, float)
                              else str(v))
             print(f"| {r['run']} | " + " | ".join(cells) + " |")
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
-        print(f"JSON: {a.json}")
+        write_json(a.json, rows)
         return
     if a.what == "still":
         with tempfile.TemporaryDirectory() as tmp:
@@ -274,9 +272,7 @@ def main():
             print(f"| {r['dx']:g} | {r['variant']} | " +
                   " | ".join(f"{r['rms_speed'].get(str(t), math.nan):.2e}" for t in STILL_TIMES) +
                   f" | {r['kinetic_end']:.3g} | {r['elastic_released']:.3g} |")
-        Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-        Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
-        print(f"JSON: {a.json}")
+        write_json(a.json, rows)
         return
     cfls = [float(c) for c in a.cfl.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
@@ -293,9 +289,7 @@ def main():
             limit = max([c for c in cfls if all(r["stable"] for r in rs if r["cfl"] <= c)], default=math.nan)
             cells = [f"{r['value']:.3g}" if r["stable"] else "unstable" for r in rs]
             print(f"| {name} {label} ({metric}) | {scheme} | {limit:g} | " + " | ".join(cells) + " |")
-    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.json).write_text(json.dumps(rows, indent=1, default=float))
-    print(f"JSON: {a.json}")
+    write_json(a.json, rows)
 
 
 if __name__ == "__main__":

@@ -215,7 +215,7 @@ def check(case_file, overrides):
         f"sound speed   c0 = {case.physics.c0:.6g} m/s ({'10 x reference speed ' + format(case.reference_speed, '.4g') + ' m/s' if case.physics.c0_auto else 'given'})",
         f"scheme        {case.physics.scheme}, alpha {case.physics.alpha:g}, xsph {case.physics.xsph:g}, Shepard every {case.physics.shepard_interval} steps",
         _surface_tension_line(case, sim),
-        _free_surface_line(case),
+        _corrections_line(case),
         f"time step     {'fixed' if case.time.dt else 'adaptive, initially'} {dt:.4g} s; limits: {limits}",
         f"steps         about {sim.expected_steps()} to t = {case.time.end:g} s",
         f"output        {sim.out_dir}: {len(case.output.times)} listed frame times" + (f", every {case.output.interval:g} s" if case.output.interval else ""),
@@ -241,7 +241,7 @@ def _surface_tension_line(case, sim):
             f"(applies {applied_surface_tension(case):.6g} N/m with its free-surface factor)")
 
 
-def _free_surface_line(case):
+def _corrections_line(case):
     """The options that act on particle order and walls, as the run will use them."""
     ph = case.physics
 

@@ -188,11 +188,9 @@ def block_density(case, block, p):
     if block.hydrostatic and ph.gravity[1] < 0.0:
         return hydrostatic_block_density(case, p[:, 1], block.upper[1])
     if block.velocity_field == VelocityField.TAYLOR_GREEN:
-        b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
         width = block.upper[0] - block.lower[0]
-        return tait_density(taylor_green_pressure(block.amplitude, ph.rho0, block.lower, width, p), ph.rho0, b, ph.gamma)
-    rho = tait_density(cohesion_pressure(case), ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma)
-    return np.full(len(p), float(rho))
+        return density_at_pressure(case, taylor_green_pressure(block.amplitude, ph.rho0, block.lower, width, p))
+    return np.full(len(p), float(density_at_pressure(case, cohesion_pressure(case))))
 
 
 def block_velocity(block, p):
@@ -203,6 +201,12 @@ def block_velocity(block, p):
         centre = 0.5 * (np.asarray(block.lower) + np.asarray(block.upper))
         return linear_velocity(block.velocity, block.velocity_gradient, centre, p)
     return np.tile(np.asarray(block.velocity, float), (len(p), 1))
+
+
+def density_at_pressure(case, p):
+    """The Tait density of pressure p (sphnb.physics.eos)."""
+    ph = case.physics
+    return tait_density(p, ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma)
 
 
 def case_pair_strength(case):
@@ -217,7 +221,7 @@ def case_pair_strength(case):
 def cohesion_pressure(case):
     """The equation-of-state pressure that holds off the pairwise model's cohesion in a body at
     rest: minus the pairs' share of the bulk pressure (physics.surface_tension.pair_bulk_pressure;
-    15.9 sigma / R_range on the Laplace case's lattice at R_range = 2h); 0 for the other models.
+    docs/method.md, "Starting at rest in equilibrium"); 0 for the other models.
     Started at rho0, a pairwise body has nothing to hold its cohesion: it contracts and rings."""
     ph = case.physics
     if ph.surface_tension <= 0.0 or ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
@@ -233,8 +237,8 @@ def droplet_density(case, droplet):
     ph = case.physics
     if ph.surface_tension <= 0.0:
         return ph.rho0
-    p = ph.surface_tension * (case.dimension - 1) / droplet.radius + cohesion_pressure(case)
-    return float(tait_density(p, ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma))
+    return float(density_at_pressure(case, ph.surface_tension * (case.dimension - 1) / droplet.radius
+                                     + cohesion_pressure(case)))
 
 
 def build_scene(case):

@@ -21,6 +21,7 @@ from .diagnostics import nearest_distance
 from .options import FLUID, SurfaceTensionModel
 from .output import list_frames, read_frame
 from .physics.eos import hydrostatic_density, tait_pressure, tait_stiffness
+from .physics.surface_tension import pair_force_values
 
 G = ref.G
 
@@ -180,8 +181,8 @@ def pair_virial_pressure(f, mask, case, strength):
     for i in np.flatnonzero(mask[fl]):
         r = np.linalg.norm(xs - xs[i], axis=1)
         near = (r > 0) & (r < range_r)
-        force = strength * np.cos(1.5 * math.pi * r[near] / range_r)
-        out.append(f["rho"][fl][i] / f["m"][fl][i] * np.sum(r[near] * force) / 4.0)
+        virial = np.sum(r[near] * pair_force_values(r[near], range_r, strength))
+        out.append(f["rho"][fl][i] / f["m"][fl][i] * virial / 4.0)
     return np.asarray(out)
 
 
@@ -200,31 +201,34 @@ def laplace_metrics(path, case):
     radius = drop.radius
     slab = case.fluids[0] if case.fluids else None
     split = 0.5 * (slab.upper[1] + drop.centre[1] - radius) if slab is not None else -math.inf
-    all_frames = list(frames(path))
-    t_end = all_frames[-1][0]
-    dps, drop_p, slab_p = [], [], []
-    for t, f in all_frames:
-        if t < 0.5 * t_end:
-            continue
+
+    def cores(f):
+        """The droplet's core (within R/2 of its centroid) and the slab's middle half."""
         fl = _fluid(f)
         in_drop = fl & (f["x"][:, 1] > split)
         c = _droplet_centroid(f, in_drop)
         core = in_drop & (np.linalg.norm(f["x"] - c, axis=1) < 0.5 * radius)
-        p_drop = float(np.mean(f["p"][core])) if np.any(core) else math.nan
-        p_slab = 0.0
-        if slab is not None:
-            mid, half = 0.5 * (slab.lower[1] + slab.upper[1]), 0.25 * (slab.upper[1] - slab.lower[1])
-            flat = fl & (f["x"][:, 1] < split) & (np.abs(f["x"][:, 1] - mid) < half)
-            p_slab = float(np.mean(f["p"][flat])) if np.any(flat) else math.nan
-        drop_p.append(p_drop)
-        slab_p.append(p_slab)
-        dps.append(p_drop - p_slab)
+        if slab is None:
+            return core, None
+        mid, half = 0.5 * (slab.lower[1] + slab.upper[1]), 0.25 * (slab.upper[1] - slab.lower[1])
+        return core, fl & (f["x"][:, 1] < split) & (np.abs(f["x"][:, 1] - mid) < half)
+
+    def mean_p(f, mask):
+        return float(np.mean(f["p"][mask])) if np.any(mask) else math.nan
+
+    all_frames = list(frames(path))
+    t_end = all_frames[-1][0]
+    drop_p, slab_p = [], []
+    for t, f in all_frames:
+        if t >= 0.5 * t_end:
+            core, flat = cores(f)
+            drop_p.append(mean_p(f, core))
+            slab_p.append(0.0 if flat is None else mean_p(f, flat))
+    dps = [a - b for a, b in zip(drop_p, slab_p)]
     t, f = all_frames[-1]
     fl = _fluid(f)
-    in_drop = fl & (f["x"][:, 1] > split)
-    c = _droplet_centroid(f, in_drop)
-    core = in_drop & (np.linalg.norm(f["x"] - c, axis=1) < 0.5 * radius)
-    p_eos = float(np.mean(f["p"][core])) if np.any(core) else math.nan
+    core, _ = cores(f)
+    p_eos = mean_p(f, core)
     dp_virial = p_eos
     strength = float(read_run_attrs(path).get("pair_strength", 0.0))
     if case.physics.surface_tension_model == SurfaceTensionModel.PAIRWISE and strength > 0 and np.any(core):

@@ -20,7 +20,6 @@ from ..vec import capped, scale
 
 #: pairs closer than this share of the lattice spacing are pushed apart
 DECLUMP_DISTANCE = 0.75
-DECLUMP_N = 4
 
 
 @jit

@@ -124,15 +124,21 @@ def sigma_per_strength_mean_field(number_density, range_r):
     return MEAN_FIELD_2D * nr2 * nr2
 
 
+def pair_force_values(r, range_r, strength):
+    """F(r) = s cos(3 pi r / (2R)) for r < R, else 0, along e_ij, F > 0 repulsive (NumPy)."""
+    r = np.asarray(r, dtype=float)
+    return np.where(r < range_r, strength * np.cos(1.5 * math.pi * r / range_r), 0.0)
+
+
 def pair_bulk_pressure(strength, lattice_kind, spacing, particle_area, range_r):
     """The pair force's share of the mechanical pressure inside a body on the lattice (2-D):
-    P = (n / 2d) sum_j r_j F(r_j), n = 1 / particle area, F > 0 repulsive (the virial). Negative:
-    the pairs pull the bulk together, and at rest the equation of state must push back with
-    sigma / R - P (about -6.4 sigma / R_range for the paper's range)."""
+    P = (n / 2d) sum_j r_j F(r_j), n = 1 / particle area (the virial; docs/method.md, "Starting
+    at rest in equilibrium"). Negative: the pairs pull the bulk together, and a droplet at rest
+    needs an equation-of-state pressure of sigma / R - P. On the square lattice at h = 1.5 dx,
+    P = -12.1 sigma / R_range at R_range = h and -6.3 sigma / R_range at 2h."""
     d = lattice_offsets(lattice_kind, spacing, range_r)
     r = np.hypot(d[:, 0], d[:, 1])
-    force = strength * np.cos(1.5 * math.pi * r / range_r)
-    return float(np.sum(r * force)) / (4.0 * particle_area)
+    return float(np.sum(r * pair_force_values(r, range_r, strength))) / (4.0 * particle_area)
 
 
 def pair_strength(sigma, calibration, lattice_kind, spacing, particle_area, range_r):
