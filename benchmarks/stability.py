@@ -191,6 +191,7 @@ def impacts(out):
 STILL_VARIANTS = [
     ("riemann-limited (default)", []),
     ("riemann", ["physics.scheme=\"riemann\""]),
+    ("riemann-reconstructed", ["physics.scheme=\"riemann-reconstructed\""]),
     ("classic", ["physics.scheme=\"classic\""]),
     ("limited, no kernel correction", ["physics.kernel_correction=false"]),
     ("limited + density diffusion 0.1", ["physics.density_diffusion=0.1"]),

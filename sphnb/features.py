@@ -36,6 +36,11 @@ class Features(NamedTuple):
         return self.integrator == Integrator.VERLET
 
     @property
+    def velocity_gradient(self):
+        """The reconstructed Riemann solver reads grad v_i (passes.moments_parts)."""
+        return self.scheme == Scheme.RIEMANN_RECONSTRUCTED
+
+    @property
     def pairwise(self):
         return self.surface_tension == SurfaceTensionModel.PAIRWISE
 

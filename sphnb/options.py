@@ -41,6 +41,7 @@ class Scheme(Choice):
     CLASSIC = 0, "classic"
     RIEMANN = 1, "riemann"
     RIEMANN_LIMITED = 2, "riemann-limited"
+    RIEMANN_RECONSTRUCTED = 3, "riemann-reconstructed"
 
 
 class WallModel(Choice):

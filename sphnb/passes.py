@@ -32,13 +32,17 @@ from .loops import disk_cached, gather_pass, inline_jit
 from .params import gravity
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, Scheme, WallModel
 from .physics.correction import (
-    correction_matrix, identity, load_matrix, matvec, mean_matvec, outer_axpy, zero_matrix,
+    correction_matrix, identity, load_matrix, matvec, mean_matvec, outer2_axpy, outer_axpy, velocity_gradient,
+    zero_matrix,
 )
 from .physics.declumping import declumping_velocity, declumping_weight
 from .physics.diffusion import density_diffusion_pair, hydrostatic_density_difference
 from .physics.eos import tait_density, tait_sound_speed
 from .physics.kernel import wendland_dw_over_r, wendland_w
-from .physics.riemann import hydrostatic_half_difference, interface_velocity, riemann_acoustic, riemann_limited
+from .physics.riemann import (
+    hydrostatic_half_difference, interface_velocity, reconstructed_jump, riemann_acoustic, riemann_limited,
+    riemann_reconstructed,
+)
 from .physics.shepard import shepard_terms
 from .physics.shifting import at_free_surface, shifting_pair_weight, shifting_velocity
 from .physics.surface_tension import (
@@ -64,7 +68,7 @@ class Fields(NamedTuple):
     kind: np.ndarray  # particle kinds (sphnb.options)
     cell: np.ndarray  # cell of each row
     cell_start: np.ndarray  # first row of each cell
-    colour: np.ndarray  # (N, dim + 1 + dim^2): colour gradient g_i, div r_i, correction B_i (volume_moments)
+    colour: np.ndarray  # (N, colour_width): colour gradient g_i, div r_i, correction B_i [, grad v_i]
 
 
 class PassParts(NamedTuple):
@@ -114,6 +118,62 @@ def leave(i, S, prm, out):
 @nb.njit(inline="always", cache=True)
 def fluid_neighbour(j, S):
     return S.kind[j] == FLUID
+
+
+def moments_parts(DIM, jit, GRADIENT):
+    """The volume-moments pass: colour gradient g_i, div r_i and the kernel correction B_i, and
+    with GRADIENT also the velocity gradient grad v_i (stored after B_i) that the reconstructed
+    Riemann solver reads (physics.riemann.reconstructed_jump)."""
+
+    @jit
+    def zero_moments(i, S, prm, out):
+        colour = out[0]
+        for k in range(DIM + 1):
+            colour[i, k] = 0.0
+        b = identity(DIM)
+        for k in range(DIM * DIM):
+            colour[i, DIM + 1 + k] = b[k]
+            if GRADIENT:
+                colour[i, DIM + 1 + DIM * DIM + k] = 0.0
+
+    @jit
+    def moments_begin(i, S, prm):
+        v_i = load(S.v, i, DIM) if GRADIENT else zeros(DIM)
+        return v_i, (zeros(DIM), 0.0, zero_matrix(DIM), zero_matrix(DIM))
+
+    @jit
+    def moments_pair(i, j, d, r2, S, prm, v_i, acc):
+        """g_i += V_j grad_i W_ij; M_i -= V_j x_ij (x) grad_i W_ij, div r_i = trace M_i (over
+        fluid and dummy walls); H_i += V_j (v_j - v_i) (x) grad_i W_ij (over fluid)."""
+        k_j = S.kind[j]
+        if k_j == REPULSIVE_WALL:
+            return acc
+        f = geometric_volume(S.m[j], S.rho[j], k_j, prm.rho0) * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
+        h_sum = acc[3]
+        if GRADIENT and k_j == FLUID:
+            h_sum = outer2_axpy(h_sum, f, sub(load(S.v, j, DIM), v_i), d)
+        return axpy(acc[0], f, d), acc[1] - f * r2, outer_axpy(acc[2], -f, d), h_sum
+
+    @jit
+    def moments_end(i, v_i, acc, S, prm, out):
+        """Stores g_i, div r_i, the kernel correction B_i (physics.correction) [and grad v_i]."""
+        colour = out[0]
+        store(colour, i, acc[0])
+        colour[i, DIM] = acc[1]
+        b = correction_matrix(acc[2], acc[1], DIM)
+        for k in range(DIM * DIM):
+            colour[i, DIM + 1 + k] = b[k]
+        if GRADIENT:
+            g = velocity_gradient(acc[3], b)
+            for k in range(DIM * DIM):
+                colour[i, DIM + 1 + DIM * DIM + k] = g[k]
+
+    return PassParts(is_fluid, zero_moments, moments_begin, moments_pair, moments_end)
+
+
+def colour_width(dim, velocity_gradient):
+    """Columns of the colour buffer: g_i, div r_i, B_i [, grad v_i]."""
+    return dim + 1 + dim * dim * (2 if velocity_gradient else 1)
 
 
 @functools.lru_cache(maxsize=None)
@@ -180,42 +240,7 @@ def geometry_passes(dim, periodic, cache=True):
 
     shepard_density = PassParts(is_fluid, keep_density, shepard_begin, shepard_pair, shepard_end)
 
-    # ---------------------------------------------------------------- colour gradient and div r
-
-    @jit
-    def zero_moments(i, S, prm, out):
-        colour = out[0]
-        for k in range(DIM + 1):
-            colour[i, k] = 0.0
-        b = identity(DIM)
-        for k in range(DIM * DIM):
-            colour[i, DIM + 1 + k] = b[k]
-
-    @jit
-    def moments_begin(i, S, prm):
-        return 0.0, (zeros(DIM), 0.0, zero_matrix(DIM))
-
-    @jit
-    def moments_pair(i, j, d, r2, S, prm, mine, acc):
-        """g_i += V_j grad_i W_ij; M_i -= V_j x_ij (x) grad_i W_ij, div r_i = trace M_i (over
-        fluid and dummy walls)."""
-        k_j = S.kind[j]
-        if k_j == REPULSIVE_WALL:
-            return acc
-        f = geometric_volume(S.m[j], S.rho[j], k_j, prm.rho0) * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
-        return axpy(acc[0], f, d), acc[1] - f * r2, outer_axpy(acc[2], -f, d)
-
-    @jit
-    def moments_end(i, mine, acc, S, prm, out):
-        """Stores g_i, div r_i and the kernel correction B_i (physics.correction)."""
-        colour = out[0]
-        store(colour, i, acc[0])
-        colour[i, DIM] = acc[1]
-        b = correction_matrix(acc[2], acc[1], DIM)
-        for k in range(DIM * DIM):
-            colour[i, DIM + 1 + k] = b[k]
-
-    volume_moments = PassParts(is_fluid, zero_moments, moments_begin, moments_pair, moments_end)
+    volume_moments = moments_parts(DIM, jit, False)
 
     # ---------------------------------------------------------------- pairwise surface energy
 
@@ -262,6 +287,7 @@ def make_passes(features, cache=True):
     FREE_SLIP = bool(features.free_slip)
     KERNEL_CORRECTION = bool(features.kernel_correction)
     REPULSIVE = features.wall == WallModel.REPULSIVE
+    GRAD_V = DIM + 1 + DIM * DIM  # first column of grad v_i in the colour buffer
     jit = inline_jit(cache)
 
     # ---------------------------------------------------------------- fluid rates
@@ -320,7 +346,12 @@ def make_passes(features, cache=True):
                 dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
                 if SCHEME == Scheme.RIEMANN:
                     p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
-                else:
+                elif SCHEME == Scheme.RIEMANN_RECONSTRUCTED and k_j == FLUID:
+                    du = reconstructed_jump(u_l - u_r, r, e, load_matrix(S.colour, i, GRAD_V, DIM),
+                                            load_matrix(S.colour, j, GRAD_V, DIM))
+                    p_star, u_star = riemann_reconstructed(u_l, u_r, p_i - dp_h, p_j + dp_h, du, rho_bar,
+                                                           0.5 * (c_i + c_j))
+                else:  # the limited solver (and, with reconstruction, its pairs with wall particles)
                     p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
                 v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
             vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile
@@ -446,6 +477,8 @@ def make_passes(features, cache=True):
 
     parts = dict(fluid_rates=fluid_rates, momentum_rates=momentum_rates, continuity_rates=continuity_rates,
                  csf_acceleration=csf_acceleration)
+    if features.velocity_gradient:  # replaces the shared pass of geometry_passes
+        parts["volume_moments"] = moments_parts(DIM, jit, True)
     compiled = _compile(parts, DIM, PERIODIC, features.tag(), cache)
     shared_parts, shared = geometry_passes(DIM, PERIODIC, cache)
-    return Passes(features, {**parts, **shared_parts}, {**compiled, **shared})
+    return Passes(features, {**shared_parts, **parts}, {**shared, **compiled})

@@ -209,7 +209,7 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("c0", "speed", Derived('`"auto"`'), "reference sound speed (m/s)", POSITIVE),
         Key("gravity", "vector", (0.0, -9.81), "gravitational acceleration (m/s^2)"),
         Key("scheme", "choice", Scheme.RIEMANN_LIMITED, "pair pressure and velocity (see [Method](#method))",
-            choices=(Scheme.RIEMANN_LIMITED, Scheme.RIEMANN, Scheme.CLASSIC)),
+            choices=(Scheme.RIEMANN_LIMITED, Scheme.RIEMANN_RECONSTRUCTED, Scheme.RIEMANN, Scheme.CLASSIC)),
         Key("alpha", "number", 0.02, "Monaghan artificial viscosity, linear term", Range(0, 5)),
         Key("beta", "number", 0.0, "Monaghan artificial viscosity, quadratic term", Range(0, 10)),
         Key("viscosity", "number", 0.0, "dynamic viscosity mu (Pa s) for the Morris laminar term; 0 is off",

@@ -46,7 +46,7 @@ class Work(NamedTuple):
     scratch: np.ndarray  # (N,) e.g. the Shepard densities before they replace rho
     tmp_kind: np.ndarray
     tmp_pid: np.ndarray
-    colour: np.ndarray  # (N, dim + 1) colour gradient and div r (passes.volume_moments)
+    colour: np.ndarray  # (N, passes.colour_width): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments)
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
 
 
@@ -96,7 +96,8 @@ class State:
     def dim(self):
         return self.particles.x.shape[1]
 
-    def allocate_work(self, n_cells, capacity):
+    def allocate_work(self, n_cells, capacity, colour_columns=None):
+        """`colour_columns`: the width of the colour buffer (passes.colour_width)."""
         n, dim = self.n, self.dim
         self.work = Work(
             vh=np.zeros((n, dim)),
@@ -111,7 +112,7 @@ class State:
             scratch=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
-            colour=np.zeros((n, dim + 1 + dim * dim)),
+            colour=np.zeros((n, colour_columns or dim + 1 + dim * dim)),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
         )
 

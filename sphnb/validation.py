@@ -43,6 +43,7 @@ def shipped_case(relative):
 
 SCHEMES = {
     "riemann-limited": ["physics.scheme=riemann-limited"],
+    "riemann-reconstructed": ["physics.scheme=riemann-reconstructed"],
     "riemann": ["physics.scheme=riemann"],
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }

@@ -272,8 +272,8 @@ def test_out_of_range(splash_text):
 
 def test_bad_choice(splash_text):
     raises(splash_text,
-           r"physics\.scheme = 'riemman' is not a valid choice: allowed 'riemann-limited', 'riemann' or "
-           r"'classic' \(did you mean 'riemann'\?\)",
+           r"physics\.scheme = 'riemman' is not a valid choice: allowed 'riemann-limited', "
+           r"'riemann-reconstructed', 'riemann' or 'classic' \(did you mean 'riemann'\?\)",
            overrides=["physics.scheme=riemman"])
     raises(splash_text, r"output\.fields\[1\] = 'rhoo' is not a known field.*'rho'",
            overrides=["output.fields=['x', 'rhoo']"])

@@ -30,6 +30,25 @@ def test_matrix_helpers_agree_with_numpy_compiled_and_plain(dim):
             assert np.allclose(g, e, rtol=1e-12, atol=1e-12)
 
 
+@nb.njit
+def _compiled_products(a, b, s, u, w):
+    return C.matmul(a, b), C.outer2_axpy(a, s, u, w), C.velocity_gradient(a, b)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_matrix_products_agree_with_numpy_compiled_and_plain(dim):
+    rng = np.random.default_rng(10 + dim)
+    a, b = rng.normal(size=(2, dim, dim))
+    u, w = rng.normal(size=(2, dim))
+    s = 0.4
+    expect = ((a @ b).ravel(), (a + s * np.outer(u, w)).ravel(), (a @ b).ravel())
+    args = (tuple(a.ravel()), tuple(b.ravel()), s, tuple(u), tuple(w))
+    for got in (_compiled_products(*args), (C.matmul(*args[:2]), C.outer2_axpy(args[0], s, u, w),
+                                            C.velocity_gradient(*args[:2]))):
+        for g, e in zip(got, expect):
+            assert np.allclose(g, e, rtol=1e-12, atol=1e-12)
+
+
 def test_support_weight_blends_from_the_surface_to_the_interior():
     assert C.support_weight(0.7 * 2, 2) == 0.0
     assert C.support_weight(0.96 * 2, 2) == 1.0

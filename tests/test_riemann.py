@@ -2,7 +2,7 @@
 import numpy as np
 import pytest
 
-from sphnb.physics.riemann import riemann_acoustic, riemann_limited
+from sphnb.physics.riemann import reconstructed_jump, riemann_acoustic, riemann_limited, riemann_reconstructed
 
 RHO, C = 1000.0, 40.0
 
@@ -83,3 +83,54 @@ def test_surface_force_polynomial_matches_the_cosine():
     for r in np.linspace(0.0, 0.999, 500):
         assert pair_surface_force(r, 1.0, 2.0) == pytest.approx(2.0 * math.cos(1.5 * math.pi * r), abs=1e-14)
     assert pair_surface_force(1.0, 1.0, 2.0) == 0.0
+
+
+# ------------------------------------------------------------------ reconstructed states
+
+def _linear_pair(grad, r=0.013, angle=0.7, v_i=(0.2, -0.1)):
+    """A pair of particles in the velocity field v = v_i + grad (x - x_i)."""
+    e = np.array([np.cos(angle), np.sin(angle)])  # e_ij = (x_i - x_j) / r
+    x_j = -r * e
+    v_j = np.asarray(v_i) + grad @ x_j
+    u_l, u_r = -np.dot(v_i, e), -np.dot(v_j, e)
+    return u_l - u_r, r, tuple(e), tuple(grad.ravel())
+
+
+def test_reconstruction_removes_the_jump_of_a_linear_field():
+    """du_rec = du + (r/2) e.(G_i + G_j) e vanishes for v = A x, whatever the pair's direction:
+    smooth flow (a shear, a compression, a rotation) meets no dissipation."""
+    rng = np.random.default_rng(3)
+    for _ in range(20):
+        a = rng.normal(scale=5.0, size=(2, 2))
+        du, r, e, g = _linear_pair(a, angle=rng.uniform(0, 2 * np.pi))
+        assert abs(du) > 1e-4  # the raw states do differ ...
+        assert reconstructed_jump(du, r, e, g, g) == pytest.approx(0.0, abs=1e-14)  # ... their reconstruction not
+
+
+def test_the_limited_reconstructed_jump_keeps_the_raw_sign_and_never_exceeds_it():
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        du = rng.normal()
+        g_i, g_j = (tuple(rng.normal(scale=50.0, size=4)) for _ in range(2))
+        e = rng.normal(size=2)
+        e = tuple(e / np.linalg.norm(e))
+        d = reconstructed_jump(du, 0.02, e, g_i, g_j)
+        assert d * du >= 0.0 and abs(d) <= abs(du)
+
+
+def test_particle_noise_meets_the_plain_solver():
+    """A jump no gradient explains (G = 0: a particle moving against still neighbours) gets
+    the plain acoustic dissipation, under expansion as well as compression."""
+    zero = (0.0,) * 4
+    for du in (0.3, -0.3):
+        d = reconstructed_jump(du, 0.02, (1.0, 0.0), zero, zero)
+        p, u = riemann_reconstructed(du / 2, -du / 2, 500.0, 700.0, d, RHO, C)
+        p_a, u_a = acoustic(du / 2, -du / 2, 500.0, 700.0)
+        assert p == pytest.approx(p_a) and u == pytest.approx(u_a)
+
+
+def test_reconstructed_solver_is_symmetric_in_the_pair():
+    ul, ur, pl, pr, du = 0.3, -0.8, 900.0, 100.0, 0.6
+    p1, u1 = riemann_reconstructed(ul, ur, pl, pr, du, RHO, C)
+    p2, u2 = riemann_reconstructed(-ur, -ul, pr, pl, du, RHO, C)  # swapping reverses n; du is U_L - U_R both ways
+    assert p1 == pytest.approx(p2, rel=1e-12) and u1 == pytest.approx(-u2, rel=1e-12)

@@ -64,6 +64,44 @@ def _outer_axpy(m, s, d):
                             m[6] + s * d[2] * d[0], m[7] + s * d[2] * d[1], m[8] + s * d[2] * d[2])
 
 
+def outer2_axpy(m, s, a, b):
+    """m + s a (x) b (rows from a, columns from b)."""
+    n = len(a)
+    return tuple(m[k * n + l] + s * a[k] * b[l] for k in range(n) for l in range(n))
+
+
+@overload(outer2_axpy, jit_options=JIT_OPTIONS)
+def _outer2_axpy(m, s, a, b):
+    if _count(m, "outer2_axpy") == 4:
+        return lambda m, s, a, b: (m[0] + s * a[0] * b[0], m[1] + s * a[0] * b[1],
+                                   m[2] + s * a[1] * b[0], m[3] + s * a[1] * b[1])
+    return lambda m, s, a, b: (m[0] + s * a[0] * b[0], m[1] + s * a[0] * b[1], m[2] + s * a[0] * b[2],
+                               m[3] + s * a[1] * b[0], m[4] + s * a[1] * b[1], m[5] + s * a[1] * b[2],
+                               m[6] + s * a[2] * b[0], m[7] + s * a[2] * b[1], m[8] + s * a[2] * b[2])
+
+
+def matmul(a, b):
+    """a b for flat square matrices."""
+    n = int(round(len(a) ** 0.5))
+    return tuple(sum(a[k * n + q] * b[q * n + l] for q in range(n)) for k in range(n) for l in range(n))
+
+
+@overload(matmul, jit_options=JIT_OPTIONS)
+def _matmul(a, b):
+    if _count(a, "matmul") == 4:
+        return lambda a, b: (a[0] * b[0] + a[1] * b[2], a[0] * b[1] + a[1] * b[3],
+                             a[2] * b[0] + a[3] * b[2], a[2] * b[1] + a[3] * b[3])
+
+    def impl3(a, b):
+        return (a[0] * b[0] + a[1] * b[3] + a[2] * b[6], a[0] * b[1] + a[1] * b[4] + a[2] * b[7],
+                a[0] * b[2] + a[1] * b[5] + a[2] * b[8],
+                a[3] * b[0] + a[4] * b[3] + a[5] * b[6], a[3] * b[1] + a[4] * b[4] + a[5] * b[7],
+                a[3] * b[2] + a[4] * b[5] + a[5] * b[8],
+                a[6] * b[0] + a[7] * b[3] + a[8] * b[6], a[6] * b[1] + a[7] * b[4] + a[8] * b[7],
+                a[6] * b[2] + a[7] * b[5] + a[8] * b[8])
+    return impl3
+
+
 def matvec(m, v):
     """m v."""
     n = len(v)
@@ -190,3 +228,11 @@ def _zero_matrix(dim):
     if _literal_dim(dim, "zero_matrix") == 2:
         return lambda dim: (0.0, 0.0, 0.0, 0.0)
     return lambda dim: (0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
+
+
+@jit
+def velocity_gradient(h_sum, b):
+    """grad v_i = H_i B_i with H_i = sum_j V_j (v_j - v_i) (x) grad_i W_ij (fluid j): exact for a
+    linear velocity field where the support is full (H = A M for v = A x), blended like B_i
+    towards a free surface. Row a, column b holds d v_a / d x_b."""
+    return matmul(h_sum, b)

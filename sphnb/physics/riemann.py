@@ -8,6 +8,7 @@ velocity is the density-weighted pair average with its normal part replaced by u
 import numba as nb
 
 from ..vec import axpy, dot, scale, add
+from .correction import matvec
 
 from ..jit import term as jit
 
@@ -35,6 +36,36 @@ def riemann_limited(u_l, u_r, p_l, p_r, rho_bar, c_bar):
     du = u_l - u_r
     beta = min(3.0 * max(du, 0.0), c_bar)
     p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * beta * du
+    u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
+    return p_star, u_star
+
+
+@jit
+def reconstructed_jump(du, r, e, grad_v_i, grad_v_j):
+    """U_L - U_R with both states reconstructed linearly to the pair's midpoint, limited.
+
+    With the velocity gradients G (physics.correction.velocity_gradient) and x_mid - x_i =
+    -(r/2) e_ij: U_L = -v_i.e + (r/2) e.G_i e, U_R = -v_j.e - (r/2) e.G_j e, so
+        du_rec = du + (r/2) e.(G_i + G_j) e,        du = U_L - U_R of the raw states,
+    which is zero for any linear velocity field. Limited like minmod: 0 where du_rec and du
+    disagree in sign, else the smaller of the two in magnitude (it never exceeds du)."""
+    du_rec = du + 0.5 * r * dot(e, add(matvec(grad_v_i, e), matvec(grad_v_j, e)))
+    if du_rec * du <= 0.0:
+        return 0.0
+    if abs(du_rec) < abs(du):
+        return du_rec
+    return du
+
+
+@jit
+def riemann_reconstructed(u_l, u_r, p_l, p_r, du_lim, rho_bar, c_bar):
+    """Acoustic Riemann solver on reconstructed states (MUSCL-type, van Leer 1979; in SPH Vila 1999):
+
+    p* = (p_L + p_R)/2 + rhobar cbar du_lim / 2,   u* = (U_L + U_R)/2 + (p_L - p_R) / (2 rhobar cbar)
+    du_lim from `reconstructed_jump`: the plain solver's dissipation (both signs, the full
+    acoustic impedance) on the part of the velocity jump a linear field does not explain;
+    smooth flow sees almost none, particle-scale noise all of it. Returns (p*, u*)."""
+    p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * c_bar * du_lim
     u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
     return p_star, u_star
 
