@@ -150,8 +150,9 @@ def moments_parts(DIM, jit, GRADIENT):
             return acc
         f = geometric_volume(S.m[j], S.rho[j], k_j, prm.rho0) * wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
         h_sum = acc[3]
-        if GRADIENT and k_j == FLUID:
-            h_sum = outer2_axpy(h_sum, f, sub(load(S.v, j, DIM), v_i), d)
+        if GRADIENT:  # fluid j only, by its weight: a branch around the tuple update ran 4 times slower
+            f_v = f if k_j == FLUID else 0.0
+            h_sum = outer2_axpy(h_sum, f_v, sub(load(S.v, j, DIM), v_i), d)
         return axpy(acc[0], f, d), acc[1] - f * r2, outer_axpy(acc[2], -f, d), h_sum
 
     @jit
