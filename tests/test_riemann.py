@@ -2,7 +2,11 @@
 import numpy as np
 import pytest
 
+from sphnb.output import list_frames, read_frame
 from sphnb.physics.riemann import reconstructed_jump, riemann_acoustic, riemann_limited, riemann_reconstructed
+from sphnb.solver import Simulation
+
+from conftest import case_from
 
 RHO, C = 1000.0, 40.0
 
@@ -134,3 +138,29 @@ def test_reconstructed_solver_is_symmetric_in_the_pair():
     p1, u1 = riemann_reconstructed(ul, ur, pl, pr, du, RHO, C)
     p2, u2 = riemann_reconstructed(-ur, -ul, pr, pl, du, RHO, C)  # swapping reverses n; du is U_L - U_R both ways
     assert p1 == pytest.approx(p2, rel=1e-12) and u1 == pytest.approx(-u2, rel=1e-12)
+
+
+def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
+    """The pressurised box of `benchmarks/stability.py still` (10 kPa, no gravity, the lattice
+    nudged by 1e-3 dx): the limited solver lets the nudge grow into 0.03 m/s of noise by 0.2 s
+    (rms 1.2e-3 m/s at 0.1 s, 3.0e-2 at 0.2 s: docs/stability.md); the reconstructed solver
+    gives particle-scale noise the plain solver's dissipation and keeps the box at about 4e-5 m/s.
+    The same run checks the velocity gradient it reconstructs with: second-order accurate
+    for a smooth shear."""
+    from sphnb.diagnostics import volume_moments
+
+    case = case_from("validation/pressurised_box", "physics.scheme=riemann-reconstructed", "time.end=0.3")
+    sim = Simulation.from_case(case, out_dir=tmp_path / "box")
+    sim.run()
+    for name, t, _ in list_frames(sim.run_path):
+        v = read_frame(sim.run_path, name)["v"]
+        assert np.sqrt(np.mean(np.sum(v ** 2, 1))) < 2e-4, t
+    s = sim.state
+    k = 2 * np.pi / case.tank.width
+    s.v[:, 0] = 0.1 * np.sin(k * s.x[:, 1])  # v_x(y): d v_x / d y = 0.1 k cos(k y)
+    s.v[:, 1] = 0.0
+    colour = volume_moments(s.particles, s.work, sim.prm, sim.passes, sim.grid_params)
+    grad = colour[:, 3 + 4: 3 + 8]  # after g_i, div r_i and B_i
+    exact = 0.1 * k * np.cos(k * s.x[:, 1])
+    assert np.max(np.abs(grad[:, 1] - exact)) < 0.01 * 0.1 * k
+    assert np.max(np.abs(grad[:, [0, 2, 3]])) < 0.01 * 0.1 * k
