@@ -14,7 +14,8 @@ a `PassParts`, handed to the CPU shell `gather_pass`; none walks neighbours itse
     wall_state       pressure, density and sound speed of the dummy wall particles
     shepard_density  Shepard-corrected density summation
     volume_moments   colour gradient g_i, position divergence div r_i (CSF normals, the
-                     free-surface flag, the CSF surface energy) and the kernel correction B_i
+                     free-surface flag, the CSF surface energy) and the kernel correction B_i;
+                     with the reconstructed Riemann solver also grad v_i (`moments_parts`)
     csf_acceleration continuum surface force from the curvature of the normals
     pair_potential   each fluid particle's half of the pairwise surface-tension energy
 
