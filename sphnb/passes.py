@@ -33,8 +33,8 @@ from .loops import disk_cached, gather_pass, inline_jit
 from .params import gravity
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, Scheme, WallModel
 from .physics.correction import (
-    correction_matrix, identity, load_matrix, matvec, mean_matvec, outer2_axpy, outer_axpy, velocity_gradient,
-    zero_matrix,
+    FULL_SUPPORT_DIV_R_SHARE, correction_matrix, identity, load_matrix, matvec, mean_matvec, outer2_axpy, outer_axpy,
+    velocity_gradient, zero_matrix,
 )
 from .physics.declumping import declumping_velocity, declumping_weight
 from .physics.diffusion import density_diffusion_pair, hydrostatic_density_difference
@@ -290,6 +290,7 @@ def make_passes(features, cache=True):
     KERNEL_CORRECTION = bool(features.kernel_correction)
     REPULSIVE = features.wall == WallModel.REPULSIVE
     GRAD_V = DIM + 1 + DIM * DIM  # first column of grad v_i in the colour buffer
+    FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
     jit = inline_jit(cache)
 
     # ---------------------------------------------------------------- fluid rates
@@ -348,12 +349,15 @@ def make_passes(features, cache=True):
                 dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
                 if SCHEME == Scheme.RIEMANN:
                     p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
-                elif SCHEME == Scheme.RIEMANN_RECONSTRUCTED and k_j == FLUID:
+                elif (SCHEME == Scheme.RIEMANN_RECONSTRUCTED and k_j == FLUID
+                      and S.colour[i, DIM] >= FULL_DIV_R and S.colour[j, DIM] >= FULL_DIV_R):
+                    # both supports full (div r, volume_moments): at a free surface the gradient is
+                    # blended out and a thin jet is all surface, so the limited solver stays there
                     du = reconstructed_jump(u_l - u_r, r, e, load_matrix(S.colour, i, GRAD_V, DIM),
                                             load_matrix(S.colour, j, GRAD_V, DIM))
                     p_star, u_star = riemann_reconstructed(u_l, u_r, p_i - dp_h, p_j + dp_h, du, rho_bar,
                                                            0.5 * (c_i + c_j))
-                else:  # the limited solver (and, with reconstruction, its pairs with wall particles)
+                else:  # the limited solver (with reconstruction: at free surfaces and for wall pairs)
                     p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
                 v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
             vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile

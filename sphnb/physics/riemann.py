@@ -64,7 +64,8 @@ def riemann_reconstructed(u_l, u_r, p_l, p_r, du_lim, rho_bar, c_bar):
     p* = (p_L + p_R)/2 + rhobar cbar du_lim / 2,   u* = (U_L + U_R)/2 + (p_L - p_R) / (2 rhobar cbar)
     du_lim from `reconstructed_jump`: the plain solver's dissipation (both signs, the full
     acoustic impedance) on the part of the velocity jump a linear field does not explain;
-    smooth flow sees almost none, particle-scale noise all of it. Returns (p*, u*)."""
+    smooth flow sees almost none, particle-scale noise all of it. The passes use it where both
+    particles have a full support, and the limited solver elsewhere. Returns (p*, u*)."""
     p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * c_bar * du_lim
     u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
     return p_star, u_star
