@@ -54,6 +54,7 @@ from .physics.walls import (
     geometric_volume, lennard_jones_wall, mirror_velocity, slip_mirror_velocity, wall_pressure, wall_side,
 )
 from .physics.xsph import xsph_weight
+from .state import grad_v_column
 from .vec import add, add_into, axpy, dot, load, norm2, scale, store, sub, take, zeros
 
 
@@ -125,6 +126,7 @@ def moments_parts(DIM, jit, GRADIENT):
     """The volume-moments pass: colour gradient g_i, div r_i and the kernel correction B_i, and
     with GRADIENT also the velocity gradient grad v_i (stored after B_i) that the reconstructed
     Riemann solver reads (physics.riemann.reconstructed_jump)."""
+    GRAD_V = grad_v_column(DIM)
 
     @jit
     def zero_moments(i, S, prm, out):
@@ -135,7 +137,7 @@ def moments_parts(DIM, jit, GRADIENT):
         for k in range(DIM * DIM):
             colour[i, DIM + 1 + k] = b[k]
             if GRADIENT:
-                colour[i, DIM + 1 + DIM * DIM + k] = 0.0
+                colour[i, GRAD_V + k] = 0.0
 
     @jit
     def moments_begin(i, S, prm):
@@ -168,14 +170,9 @@ def moments_parts(DIM, jit, GRADIENT):
         if GRADIENT:
             g = velocity_gradient(acc[3], b)
             for k in range(DIM * DIM):
-                colour[i, DIM + 1 + DIM * DIM + k] = g[k]
+                colour[i, GRAD_V + k] = g[k]
 
     return PassParts(is_fluid, zero_moments, moments_begin, moments_pair, moments_end)
-
-
-def colour_width(dim, velocity_gradient):
-    """Columns of the colour buffer: g_i, div r_i, B_i [, grad v_i]."""
-    return dim + 1 + dim * dim * (2 if velocity_gradient else 1)
 
 
 @functools.lru_cache(maxsize=None)
@@ -289,7 +286,7 @@ def make_passes(features, cache=True):
     FREE_SLIP = bool(features.free_slip)
     KERNEL_CORRECTION = bool(features.kernel_correction)
     REPULSIVE = features.wall == WallModel.REPULSIVE
-    GRAD_V = DIM + 1 + DIM * DIM  # first column of grad v_i in the colour buffer
+    GRAD_V = grad_v_column(DIM)
     FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
     jit = inline_jit(cache)
 
@@ -300,13 +297,18 @@ def make_passes(features, cache=True):
         MOMENTUM (pressure force, viscosities, pair surface tension, XSPH, shifting), both for
         the fused loop of the predictor-corrector integrator, one each for the two passes of
         Verlet. The half that is off is folded away; its arrays are left as they are."""
+        # the reconstructed solver changes p* only, so continuity alone keeps the limited one (same u*)
+        RECONSTRUCT = SCHEME == Scheme.RIEMANN_RECONSTRUCTED and MOMENTUM
 
         @jit
         def rates_begin(i, S, prm):
             rho_i = S.rho[i]
             # B_i of the kernel correction (from volume_moments), or a placeholder the pairs ignore
             b_i = load_matrix(S.colour, i, DIM + 1, DIM) if KERNEL_CORRECTION else identity(DIM)
-            own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i)
+            # grad v_i and whether i's support is full (div r), for the reconstructed solver
+            g_i = load_matrix(S.colour, i, GRAD_V, DIM) if RECONSTRUCT else zero_matrix(DIM)
+            full_i = S.colour[i, DIM] >= FULL_DIV_R if RECONSTRUCT else False
+            own = (load(S.v, i, DIM), rho_i, 1.0 / rho_i, S.p[i], S.c[i], b_i, g_i, full_i)
             z = zeros(DIM)
             # sums: sum V_j (v_i - v*).gradW, a, pair force, XSPH, a fluid neighbour at a free
             # surface (shifting), the shifting gradient, the declumping gradient
@@ -316,7 +318,7 @@ def make_passes(features, cache=True):
         def rates_pair(i, j, d, r2, S, prm, own, sums):
             """One neighbour's share of continuity, momentum, XSPH and the shifting sums
             (docs/method.md, "Balance equations"); dummy walls enter with the mirror velocity."""
-            v_i, rho_i, inv_rho_i, p_i, c_i, b_i = own
+            v_i, rho_i, inv_rho_i, p_i, c_i, b_i, g_i, full_i = own
             s_rho, a, f, xs, near, s_t, s_d = sums
             k_j = S.kind[j]
             r = np.sqrt(r2)
@@ -349,12 +351,10 @@ def make_passes(features, cache=True):
                 dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
                 if SCHEME == Scheme.RIEMANN:
                     p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
-                elif (SCHEME == Scheme.RIEMANN_RECONSTRUCTED and k_j == FLUID
-                      and S.colour[i, DIM] >= FULL_DIV_R and S.colour[j, DIM] >= FULL_DIV_R):
+                elif RECONSTRUCT and full_i and k_j == FLUID and S.colour[j, DIM] >= FULL_DIV_R:
                     # both supports full (div r, volume_moments): at a free surface the gradient is
                     # blended out and a thin jet is all surface, so the limited solver stays there
-                    du = reconstructed_jump(u_l - u_r, r, e, load_matrix(S.colour, i, GRAD_V, DIM),
-                                            load_matrix(S.colour, j, GRAD_V, DIM))
+                    du = reconstructed_jump(u_l - u_r, r, e, g_i, load_matrix(S.colour, j, GRAD_V, DIM))
                     p_star, u_star = riemann_reconstructed(u_l, u_r, p_i - dp_h, p_j + dp_h, du, rho_bar,
                                                            0.5 * (c_i + c_j))
                 else:  # the limited solver (with reconstruction: at free surfaces and for wall pairs)

@@ -22,7 +22,7 @@ from .integrate import (
 from .options import FLUID, KIND_NAMES, REMOVED, Outflow, SurfaceTensionModel, WallModel
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .params import make_params
-from .passes import colour_width, make_passes
+from .passes import make_passes
 from .physics.eos import tait_pressure
 from .physics.surface_tension import csf_applied_sigma
 from .physics.timestep import capillary_limit, pair_stiffness_limit, viscous_limit
@@ -184,7 +184,7 @@ class Simulation:
         self.energy_reference = None
         self.moving_energy_peak = 0.0
         state.allocate_work(self.grid.n_cells, neighbour_capacity(4, case.dimension),
-                            colour_width(case.dimension, self.features.velocity_gradient))
+                            self.features.velocity_gradient)
 
     @classmethod
     def from_case(cls, case, out_dir=None):

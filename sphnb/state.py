@@ -31,6 +31,16 @@ class Particles(NamedTuple):
 CHECKPOINT_ARRAYS = Particles._fields
 
 
+def grad_v_column(dim):
+    """First column of grad v_i in the colour buffer, after g_i, div r_i and B_i."""
+    return dim + 1 + dim * dim
+
+
+def colour_width(dim, velocity_gradient):
+    """Columns of the colour buffer: g_i, div r_i, B_i [, grad v_i] (passes.moments_parts)."""
+    return grad_v_column(dim) + (dim * dim if velocity_gradient else 0)
+
+
 class Work(NamedTuple):
     """Buffers reused by every step: nothing is allocated inside the time loop."""
 
@@ -46,7 +56,7 @@ class Work(NamedTuple):
     scratch: np.ndarray  # (N,) e.g. the Shepard densities before they replace rho
     tmp_kind: np.ndarray
     tmp_pid: np.ndarray
-    colour: np.ndarray  # (N, passes.colour_width): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments)
+    colour: np.ndarray  # (N, colour_width): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments)
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
 
 
@@ -96,8 +106,8 @@ class State:
     def dim(self):
         return self.particles.x.shape[1]
 
-    def allocate_work(self, n_cells, capacity, colour_columns=None):
-        """`colour_columns`: the width of the colour buffer (passes.colour_width)."""
+    def allocate_work(self, n_cells, capacity, velocity_gradient=False):
+        """`velocity_gradient`: the colour buffer also holds grad v_i (colour_width)."""
         n, dim = self.n, self.dim
         self.work = Work(
             vh=np.zeros((n, dim)),
@@ -112,7 +122,7 @@ class State:
             scratch=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
-            colour=np.zeros((n, colour_columns or dim + 1 + dim * dim)),
+            colour=np.zeros((n, colour_width(dim, velocity_gradient))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
         )
 

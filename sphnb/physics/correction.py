@@ -48,22 +48,6 @@ def _identity(dim):
     return lambda dim: (1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0)
 
 
-def outer_axpy(m, s, d):
-    """m + s d (x) d."""
-    n = len(d)
-    return tuple(m[a * n + b] + s * d[a] * d[b] for a in range(n) for b in range(n))
-
-
-@overload(outer_axpy, jit_options=JIT_OPTIONS)
-def _outer_axpy(m, s, d):
-    if _count(m, "outer_axpy") == 4:
-        return lambda m, s, d: (m[0] + s * d[0] * d[0], m[1] + s * d[0] * d[1],
-                                m[2] + s * d[1] * d[0], m[3] + s * d[1] * d[1])
-    return lambda m, s, d: (m[0] + s * d[0] * d[0], m[1] + s * d[0] * d[1], m[2] + s * d[0] * d[2],
-                            m[3] + s * d[1] * d[0], m[4] + s * d[1] * d[1], m[5] + s * d[1] * d[2],
-                            m[6] + s * d[2] * d[0], m[7] + s * d[2] * d[1], m[8] + s * d[2] * d[2])
-
-
 def outer2_axpy(m, s, a, b):
     """m + s a (x) b (rows from a, columns from b)."""
     n = len(a)
@@ -78,6 +62,17 @@ def _outer2_axpy(m, s, a, b):
     return lambda m, s, a, b: (m[0] + s * a[0] * b[0], m[1] + s * a[0] * b[1], m[2] + s * a[0] * b[2],
                                m[3] + s * a[1] * b[0], m[4] + s * a[1] * b[1], m[5] + s * a[1] * b[2],
                                m[6] + s * a[2] * b[0], m[7] + s * a[2] * b[1], m[8] + s * a[2] * b[2])
+
+
+def outer_axpy(m, s, d):
+    """m + s d (x) d."""
+    return outer2_axpy(m, s, d, d)
+
+
+@overload(outer_axpy, jit_options=JIT_OPTIONS)
+def _outer_axpy(m, s, d):
+    _count(m, "outer_axpy")
+    return lambda m, s, d: outer2_axpy(m, s, d, d)
 
 
 def matmul(a, b):

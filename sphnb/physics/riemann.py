@@ -26,6 +26,13 @@ def riemann_acoustic(u_l, u_r, p_l, p_r, z_l, z_r):
 
 
 @jit
+def mean_interface_speed(u_l, u_r, p_l, p_r, rho_bar, c_bar):
+    """u* = (U_L + U_R)/2 + (p_L - p_R) / (2 rhobar cbar): the plain solver's u* with the two
+    impedances replaced by their mean (riemann-limited and riemann-reconstructed)."""
+    return 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
+
+
+@jit
 def riemann_limited(u_l, u_r, p_l, p_r, rho_bar, c_bar):
     """Low-dissipation acoustic Riemann solver (Zhang, Hu & Adams 2017):
 
@@ -36,8 +43,7 @@ def riemann_limited(u_l, u_r, p_l, p_r, rho_bar, c_bar):
     du = u_l - u_r
     beta = min(3.0 * max(du, 0.0), c_bar)
     p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * beta * du
-    u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
-    return p_star, u_star
+    return p_star, mean_interface_speed(u_l, u_r, p_l, p_r, rho_bar, c_bar)
 
 
 @jit
@@ -67,8 +73,7 @@ def riemann_reconstructed(u_l, u_r, p_l, p_r, du_lim, rho_bar, c_bar):
     smooth flow sees almost none, particle-scale noise all of it. The passes use it where both
     particles have a full support, and the limited solver elsewhere. Returns (p*, u*)."""
     p_star = 0.5 * (p_l + p_r) + 0.5 * rho_bar * c_bar * du_lim
-    u_star = 0.5 * (u_l + u_r) + (p_l - p_r) / (2.0 * rho_bar * c_bar)
-    return p_star, u_star
+    return p_star, mean_interface_speed(u_l, u_r, p_l, p_r, rho_bar, c_bar)
 
 
 @jit
