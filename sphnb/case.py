@@ -582,6 +582,60 @@ def _body_speeds(width, fluids, droplets, gravity) -> Iterable[tuple[str, float]
                                 + _matrix_norm(drop.velocity_gradient) * drop.radius)
 
 
+@dataclasses.dataclass(frozen=True)
+class CapillaryScales:
+    """How much surface tension matters to one body, from the case's own scales.
+
+    With L the body's size (a droplet's diameter, a block's smaller side) and U its
+    reference speed (:func:`reference_speed`):
+        We = rho0 U^2 L / sigma     inertia against surface tension
+        Bo = rho0 g L^2 / sigma     gravity against surface tension
+        Oh = mu / sqrt(rho0 sigma L)  viscosity against inertia-capillarity (mu the laminar one)
+        Fr = U^2 / (g L)
+    """
+
+    body: str
+    length: float
+    speed: float
+    weber: float
+    bond: float
+    ohnesorge: float
+    froude: float
+
+    @property
+    def regime(self) -> str:
+        """A reading of We and Bo: which force balance surface tension enters."""
+        if self.weber > 1e3 and self.bond > 1e3:
+            return "negligible next to inertia and gravity"
+        if self.weber < 1e2 or self.bond < 1e2:
+            return "shapes the flow"
+        return "noticeable"
+
+
+def capillary_scales(case: Case) -> CapillaryScales | None:
+    """The dimensionless groups of the body where surface tension matters most (the
+    smallest droplet, or the smallest block when there is none); None without surface
+    tension."""
+    sigma = case.physics.surface_tension
+    if not sigma:
+        return None
+    speeds = dict(_body_speeds(case.tank.width, case.fluids, case.droplets, case.physics.gravity))
+    sizes = {f"droplet[{i}]": 2.0 * d.radius for i, d in enumerate(case.droplets)}
+    if not sizes:
+        sizes = {f"fluid[{i}]": min(b.upper[0] - b.lower[0], b.upper[1] - b.lower[1])
+                 for i, b in enumerate(case.fluids)}
+    body = min(sizes, key=sizes.get)
+    length, speed = sizes[body], speeds[body]
+    rho, g, mu = case.physics.rho0, case.gravity_magnitude, case.physics.viscosity
+    return CapillaryScales(
+        body=body, length=length, speed=speed,
+        weber=rho * speed * speed * length / sigma,
+        bond=rho * g * length * length / sigma,
+        ohnesorge=mu / math.sqrt(rho * sigma * length),
+        froude=speed * speed / (g * length) if g > 0.0 else math.inf,
+    )
+
+
 def _matrix_norm(m) -> float:
     """Frobenius norm of a 2 x 2 matrix (bounds the speed of a linear field per metre)."""
     return math.sqrt(sum(v * v for row in m for v in row))

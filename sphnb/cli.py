@@ -230,6 +230,7 @@ def check(case_file, overrides):
         f"sound speed   c0 = {case.physics.c0:.6g} m/s ({'10 x reference speed ' + format(case.reference_speed, '.4g') + ' m/s' if case.physics.c0_auto else 'given'})",
         f"scheme        {case.physics.scheme}, alpha {case.physics.alpha:g}, xsph {case.physics.xsph:g}, Shepard every {case.physics.shepard_interval} steps",
         _surface_tension_line(case, sim),
+        *_capillarity_line(case),
         _corrections_line(case),
         f"time step     {'fixed' if case.time.dt else 'adaptive, initially'} {dt:.4g} s; limits: {limits}",
         f"steps         about {sim.expected_steps()} to t = {case.time.end:g} s",
@@ -254,6 +255,19 @@ def _surface_tension_line(case, sim):
                 f"-> pair strength s = {sim.st_strength:.6g} ({ph.surface_tension_calibration})")
     return (f"surface tens. sigma = {ph.surface_tension:g} N/m, {ph.surface_tension_model} "
             f"(applies {applied_surface_tension(case):.6g} N/m with its free-surface factor)")
+
+
+def _capillarity_line(case):
+    """We, Bo, Oh (and Fr) of the body where surface tension matters most, if it is on."""
+    from .case import capillary_scales
+
+    sc = capillary_scales(case)
+    if sc is None:
+        return []
+    oh = f"Oh {sc.ohnesorge:.3g}" if case.physics.viscosity else "Oh 0 (no viscosity set)"
+    fr = f", Fr {sc.froude:.3g}" if math.isfinite(sc.froude) and sc.speed > 0.0 else ""
+    return [f"capillarity   {sc.body}: L = {sc.length:g} m, U = {sc.speed:.4g} m/s -> We {sc.weber:.3g}, "
+            f"Bo {sc.bond:.3g}, {oh}{fr}; surface tension {sc.regime}"]
 
 
 def _corrections_line(case):

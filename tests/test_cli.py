@@ -20,6 +20,7 @@ from sphnb.solver import Simulation
 from conftest import COARSE_SPLASH, CONFIGS, same_state
 
 SPLASH = str(CONFIGS / "splash.toml")
+CAPILLARY_SPLASH = str(CONFIGS / "capillary_splash.toml")
 COARSE = [a for o in COARSE_SPLASH for a in ("--set", o)]
 
 
@@ -88,6 +89,26 @@ def test_check_prints_the_plan():
     r = invoke("check", SPLASH, "--set", "physics.surface_tension_model=csf")
     assert r.exit_code == 0, r.output
     assert "csf (applies 0.139776 N/m with its free-surface factor)" in r.output  # 1.92 sigma
+    # the paper's drop: D = 0.32 m at U = sqrt(2 g 0.68 m) = 3.653 m/s
+    assert ("capillarity   droplet[0]: L = 0.32 m, U = 3.653 m/s -> We 5.86e+04, Bo 1.38e+04, "
+            "Oh 0 (no viscosity set), Fr 4.25; surface tension negligible next to inertia and gravity") in r.output
+    r = invoke("check", SPLASH, "--set", "physics.surface_tension=0")
+    assert "capillarity" not in r.output
+
+
+def test_check_reports_the_capillary_numbers_of_a_small_drop():
+    """We = rho U^2 D / sigma, Bo = rho g D^2 / sigma, Oh = mu / sqrt(rho sigma D) of the
+    capillary splash (D = 2 mm at 1.5 m/s, plus 0.3 mm of fall), against the numbers by hand."""
+    import math
+
+    r = invoke("check", CAPILLARY_SPLASH)
+    assert r.exit_code == 0, r.output
+    line = next(s for s in r.output.splitlines() if s.startswith("capillarity"))
+    u = math.sqrt(1.5 ** 2 + 2 * 9.81 * 0.0003)
+    we, bo = 1000 * u * u * 0.002 / 0.0728, 1000 * 9.81 * 0.002 ** 2 / 0.0728
+    oh, fr = 1e-3 / math.sqrt(1000 * 0.0728 * 0.002), u * u / (9.81 * 0.002)
+    assert f"U = {u:.4g} m/s -> We {we:.3g}, Bo {bo:.3g}, Oh {oh:.3g}, Fr {fr:.3g}" in line
+    assert line.endswith("surface tension shapes the flow")
 
 
 def test_run_resume_info_and_refusals(tmp_path):
