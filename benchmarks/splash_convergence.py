@@ -42,13 +42,15 @@ def overrides_for(spacing, settings):
             "output.checkpoint_interval=0.5"] + list(settings)
 
 
-def analyse(path, case):
+def analyse(path, case, window=(0.01, 0.08)):
+    """The crater and jet of a run from its `impact` gauge; the crater speed is fitted to the
+    droplet's lowest particle over `window` (s after contact)."""
     pool_top = case.fluids[0].upper[1]
     drop = case.droplets[0]
     g = case.gravity_magnitude
     fall = drop.centre[1] - drop.radius - pool_top
-    t_contact = ref.splash_contact_time(fall, g)
-    impact = math.sqrt(2.0 * g * fall)
+    t_contact = ref.splash_contact_time(fall, g, -drop.velocity[1])
+    impact = ref.splash_impact_speed(fall, g, -drop.velocity[1])
     ts, depth, gap, pen_t, pen_y = [], [], math.inf, [], []
     first = None
     areas = []
@@ -63,7 +65,7 @@ def analyse(path, case):
         areas.append(f["attrs"]["fluid_area"])
         ts.append(t)
         depth.append(pool_top - f["attrs"]["gauge.impact.height"])
-        if t_contact + 0.01 <= t <= t_contact + 0.08:
+        if t_contact + window[0] <= t <= t_contact + window[1]:
             mine = np.isin(f["id"], list(drop_ids))
             pen_t.append(t)
             pen_y.append(float(np.min(f["x"][mine, 1])))

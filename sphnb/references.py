@@ -43,8 +43,17 @@ def droplet_mode_period(n, sigma, rho, radius):
     return 2.0 * math.pi / math.sqrt(n * (n * n - 1) * sigma / (rho * radius ** 3))
 
 
-def splash_contact_time(gap=0.68, g=G):
-    return math.sqrt(2.0 * gap / g)
+def splash_contact_time(gap=0.68, g=G, speed=0.0):
+    """When a drop falling at `speed` (m/s, downwards) across `gap` (m) under g touches the
+    pool: gap = speed t + g t^2 / 2."""
+    if g == 0.0:
+        return gap / speed
+    return (math.sqrt(speed * speed + 2.0 * g * gap) - speed) / g
+
+
+def splash_impact_speed(gap=0.68, g=G, speed=0.0):
+    """The drop's speed at contact (m/s)."""
+    return math.sqrt(speed * speed + 2.0 * g * gap)
 
 
 def elliptical_drop(times, radius, rate, rho=1000.0, steps_per_unit=20000):

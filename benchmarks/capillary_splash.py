@@ -1,0 +1,130 @@
+"""The capillary-scale splash (configs/capillary_splash.toml): a 2 mm water drop hitting a deep
+pool at 1.5 m/s (We 62, Fr 115), where surface tension shapes the crater and the jet.
+
+    python benchmarks/capillary_splash.py [--spacings 0.0001,0.00007] [--sigmas 0,0.0728,0.1456]
+                                          [--out runs/capillary_splash] [--set KEY=VALUE ...] [--reuse]
+
+Every sigma runs at the first (coarsest) spacing, and the case's own sigma at every spacing
+(h = 1.84 x the staggered lattice's nearest-neighbour distance, as in the case file). From the
+`impact` gauge (the free-surface height on the drop's axis) each run reports the crater depth
+below the undisturbed level against time, its deepest point and when, the jet that follows
+(the highest the axis surface rises above the level, and when), the early crater speed (the
+drop's lowest particle 0.1 to 0.9 D/U after contact) against U/2, the smallest particle gap
+and the largest drift of the fluid area. A run the energy monitor stops is reported with the
+time it reached. It prints a table, writes JSON with the curves to OUT/capillary_splash.json
+and plots the crater-depth curves to OUT/capillary_splash_crater.png.
+"""
+import argparse
+import json
+import math
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from splash_convergence import analyse, rms_between  # noqa: E402
+
+from sphnb.case import load_case  # noqa: E402
+from sphnb.solver import Simulation  # noqa: E402
+
+CONFIG = ROOT / "configs" / "capillary_splash.toml"
+
+
+def overrides_for(spacing, sigma, settings):
+    nearest = spacing / math.sqrt(2.0)  # the staggered lattice
+    return [f"lattice.spacing={spacing}", f"smoothing.h={1.84 * nearest:.9g}",
+            f"physics.surface_tension={sigma}"] + list(settings)
+
+
+def plot(rows, path):
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    for r in rows:
+        if "t" not in r:
+            continue
+        t_ms = [1e3 * (t - r["t_contact"]) for t in r["t"]]
+        ax.plot(t_ms, [1e3 * d for d in r["crater_depth"]],
+                label=f"sigma = {r['sigma']:g} N/m, dx = {1e3 * r['spacing'] / math.sqrt(2):.3g} mm")
+    ax.axhline(0.0, color="0.6", lw=0.8)
+    ax.set_xlabel("t - t_contact (ms)")
+    ax.set_ylabel("crater depth on the axis (mm; < 0: jet)")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def main():
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--spacings", default="0.0001,0.00007")
+    ap.add_argument("--sigmas", default="0,0.0728,0.1456")
+    ap.add_argument("--out", default="runs/capillary_splash")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case override for every run")
+    ap.add_argument("--reuse", action="store_true",
+                    help="analyse the runs already in OUT (each leaves run.json) instead of running them again")
+    a = ap.parse_args()
+    out = Path(a.out)
+    spacings = [float(v) for v in a.spacings.split(",")]
+    sigmas = [float(v) for v in a.sigmas.split(",")]
+    own_sigma = load_case(CONFIG).physics.surface_tension
+    runs = [(spacings[0], s) for s in sigmas] + [(dx, own_sigma) for dx in spacings[1:]]
+    rows = []
+    for spacing, sigma in runs:
+        case = load_case(CONFIG, overrides=overrides_for(spacing, sigma, a.set))
+        run_dir = out / f"sigma={sigma:g}" / f"dx={spacing:g}"
+        record = run_dir / "run.json"
+        if a.reuse and record.exists():
+            row = json.loads(record.read_text())
+        else:
+            warm = Simulation.from_case(case, out_dir=out / f"warm-{spacing:g}-{sigma:g}")
+            warm.run(t_end=1e-9, overwrite=True)  # compile (or load) first: the wall time is the run's
+            sim = Simulation.from_case(case, out_dir=run_dir)
+            t0 = time.perf_counter()
+            status = "ok"
+            try:
+                sim.run(overwrite=True)
+            except Exception as err:  # a stopped run is a result: analyse what it wrote
+                status = f"stopped at t = {sim.state.t * 1e3:.2f} ms: {str(err).split(';')[0]}"
+            wall = time.perf_counter() - t0
+            row = {"spacing": spacing, "sigma": sigma, "n_particles": sim.state.n, "steps": sim.state.step,
+                   "wall_s": wall, "status": status, "t_reached": sim.state.t, "run": str(sim.run_path)}
+            record.write_text(json.dumps(row))
+        drop = case.droplets[0]
+        d_over_u = 2.0 * drop.radius / math.hypot(*drop.velocity)
+        row.update(analyse(row["run"], case, window=(0.1 * d_over_u, 0.9 * d_over_u)))
+        rows.append(row)
+        print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
+    base = next((r for r in rows if r["sigma"] == own_sigma and r["spacing"] == spacings[0]), None)
+    for r in rows:
+        if r is not base and base is not None:
+            r["crater_rms_to_physical_sigma_coarse"] = rms_between(r, base, r["t_contact"])
+    print()
+    print("| spacing (mm) | sigma (N/m) | particles | steps | wall (s) | reached (ms) | deepest crater (mm) | at (ms) "
+          "| crater speed / (U/2) | jet above level (mm) | at (ms) | RMS to sigma = "
+          f"{own_sigma:g} at {1e3 * spacings[0]:g} (mm) | min gap / dx | area drift |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        rms = r.get("crater_rms_to_physical_sigma_coarse")
+        print(f"| {1e3 * r['spacing']:g} | {r['sigma']:g} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.0f} | "
+              f"{1e3 * r['t_reached']:.1f} | {1e3 * r['crater_depth_max']:.3f} | {1e3 * r['crater_time']:.2f} | "
+              f"{r['crater_speed_over_half_impact']:.3f} | {1e3 * r['jet_height']:.3f} | {1e3 * r['jet_time']:.2f} | "
+              f"{'' if rms is None else f'{1e3 * rms:.3f}'} | {r['min_gap_over_dx']:.3f} | "
+              f"{100 * r['area_drift_max']:.3f} % |")
+    for r in rows:
+        if r["status"] != "ok":
+            print(f"sigma = {r['sigma']:g}, spacing {r['spacing']:g}: {r['status']}")
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "capillary_splash.json").write_text(json.dumps(rows, indent=1, default=float))
+    plot(rows, out / "capillary_splash_crater.png")
+    print(f"JSON: {out / 'capillary_splash.json'}; crater curves: {out / 'capillary_splash_crater.png'}")
+
+
+if __name__ == "__main__":
+    main()
