@@ -144,12 +144,14 @@ def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
     """The pressurised box of `benchmarks/stability.py still` (10 kPa, no gravity, the lattice
     nudged by 1e-3 dx): the limited solver lets the nudge grow into 0.03 m/s of noise by 0.2 s
     (rms 1.2e-3 m/s at 0.1 s, 3.0e-2 at 0.2 s: docs/stability.md); the reconstructed solver
-    gives particle-scale noise the plain solver's dissipation and keeps the box at about 4e-5 m/s.
-    The same run checks the velocity gradient it reconstructs with: second-order accurate
-    for a smooth shear."""
+    gives particle-scale noise the plain solver's dissipation and keeps the box at about 8e-5 m/s,
+    with no artificial viscosity or Shepard steps to help (the feature set of the diffusion test's
+    reference run, so the suite compiles it once). The same run checks the velocity gradient it
+    reconstructs with: second-order accurate for a smooth shear."""
     from sphnb.diagnostics import volume_moments
 
-    case = case_from("validation/pressurised_box", "physics.scheme=riemann-reconstructed", "time.end=0.3")
+    case = case_from("validation/pressurised_box", "physics.scheme=riemann-reconstructed", "time.end=0.3",
+                     "physics.alpha=0", "physics.shepard_interval=0")
     sim = Simulation.from_case(case, out_dir=tmp_path / "box")
     sim.run()
     for name, t, _ in list_frames(sim.run_path):

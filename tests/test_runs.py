@@ -53,14 +53,16 @@ energy = true
 
 
 # the plain Riemann solver with every pair term; the default (reconstructed) scheme and classic
-# with the feature sets of the splash (no laminar viscosity) and of the classic dam break (no
-# surface tension either), which other tests compile anyway
+# with the feature sets of the splash (no laminar viscosity) and of the classic dam break with
+# the predictor-corrector (no surface tension either; tests/test_faults.py), which other tests
+# compile anyway
 # all three with the kernel correction (the default): (B_i + B_j)/2 is symmetric in the pair, so
 # the corrected force stays antisymmetric; so do the reconstructed jump's (G_i + G_j) and its
 # full-support test, which asks it of both particles
 MOMENTUM_CASES = {"riemann": ("riemann", []),
                   "riemann-reconstructed": ("riemann-reconstructed", ["physics.viscosity=0"]),
-                  "classic": ("classic", ["physics.viscosity=0", "physics.surface_tension=0"])}
+                  "classic": ("classic", ["physics.viscosity=0", "physics.surface_tension=0",
+                                          "time.integrator=predictor-corrector"])}
 
 
 @pytest.mark.parametrize("label", list(MOMENTUM_CASES))
