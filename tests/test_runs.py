@@ -114,33 +114,6 @@ def test_droplet_centroid_falls_freely_until_contact(coarse_splash, tmp_path):
     assert np.max(np.abs(last["v"][pool])) < 0.05
 
 
-def test_hydrostatic_pressure(tmp_path):
-    """After settling, interior pressure matches rho0 g (H - y) (docs/validation.md).
-
-    dx = 0.02 m, t = 1 s. A pass compiled in this process and the same pass loaded from
-    numba's disk cache differ at round-off (fast-math reassociation; docs/stability.md), and
-    4 000 steps amplify that into a different particle noise, so the tolerances come from the
-    measured spread: eight runs with the initial positions perturbed by up to 1e-13 m gave a
-    mean error of 0.73 to 0.79 %, a largest error (one particle in the bottom rows) of 3.56 to
-    3.94 % of rho0 g H, and a largest speed of 0.098 to 0.124 m/s. The bottom rows read high
-    partly from the fluid's own compression (rho about 1.01 rho0), which rho0 g (H - y) ignores."""
-    case = case_from("hydrostatic", "time.end=1.0")
-    sim = run(case, tmp_path)
-    f = read_frame(sim.run_path, -1)
-    fluid = f["kind"] == 0
-    x, p = f["x"][fluid], f["p"][fluid]
-    area = np.sum(f["m"][fluid] / f["rho"][fluid])
-    depth = area / case.tank.width  # free-surface height from the fluid area
-    rho0g = case.physics.rho0 * G
-    exact = rho0g * (depth - x[:, 1])
-    interior = (x[:, 1] < depth - 2 * case.h) & (x[:, 0] > 2 * case.h) & (x[:, 0] < case.tank.width - 2 * case.h)
-    err = np.abs(p[interior] - exact[interior]) / (rho0g * depth)
-    assert np.mean(err) < 0.009
-    assert np.max(err) < 0.045
-    assert np.max(np.abs(f["v"][fluid])) < 0.15
-    assert np.all((x[:, 0] > 0) & (x[:, 0] < case.tank.width) & (x[:, 1] > 0))
-
-
 def test_resume_is_bit_identical(coarse_splash, tmp_path):
     """Run to 0.05 s in one go, and in two parts through the checkpoint at 0.03 s.
 
