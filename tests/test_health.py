@@ -57,8 +57,10 @@ def test_periodic_wrap_lands_in_the_period(x):
 
 
 def test_a_particle_just_below_a_periodic_seam_stays_in_the_domain(tmp_path):
-    """Through the compiled drift and the sort: a particle at x = -1e-17 in a periodic box."""
-    sim = Simulation.from_case(case_from("validation/taylor_green", "lattice.spacing=0.05"), out_dir=tmp_path)
+    """Through the compiled drift and the sort: a particle at x = -1e-17 in a periodic box (the
+    Taylor-Green box with the coarse Taylor-Green test's scheme, so the suite compiles it once)."""
+    sim = Simulation.from_case(case_from("validation/taylor_green", "lattice.spacing=0.05", "physics.scheme=riemann-limited",
+                                         "physics.declumping=0"), out_dir=tmp_path)
     sim.initialise()
     s = sim.state
     s.x[0] = (-1e-17, -1e-17)

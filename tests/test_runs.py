@@ -204,11 +204,13 @@ def test_a_fluid_at_rest_under_pressure_is_not_stopped_by_the_energy_monitor(tmp
     """A periodic box at rest at a uniform 10 kPa, no gravity: nothing moves, and the energy
     monitor must not stop it. A fluid at rest has no driving energy, and before the monitor's
     round-off floor it stopped such a box over 1e-12 J/m (configs/validation/pressurised_box.toml
-    at step 291). Nudged, the default scheme does not keep it at rest: docs/stability.md and
-    `benchmarks/stability.py still`. The Taylor-Green case with no vortex gives the box with a
-    feature set the suite compiles anyway."""
+    at step 291). Nudged, the limited scheme used here does not keep it at rest (docs/stability.md,
+    `benchmarks/stability.py still`; the default one does: tests/test_riemann.py). The Taylor-Green
+    case with no vortex, with the coarse Taylor-Green test's scheme and no declumping, gives the
+    box with a feature set the suite compiles anyway."""
     case = case_from("validation/taylor_green", "lattice.spacing=0.05", "fluid.0.amplitude=0.0",
-                     "physics.background_pressure=10000.0", "time.end=0.5")
+                     "physics.background_pressure=10000.0", "time.end=0.5", "physics.scheme=riemann-limited",
+                     "physics.declumping=0")
     sim = run(case, tmp_path)
     assert sim.state.t == pytest.approx(0.5)
     f = read_frame(sim.run_path, -1)
