@@ -149,6 +149,15 @@ def median_ms(fn, repeat):
     return 1e3 * min(times)  # the least disturbed call: the machines are shared
 
 
+FUSED = "fused pair loop (continuity, momentum, ST, XSPH)"  # the predictor-corrector's one pair pass
+PAIR_PASSES = ("momentum pass (pressure, viscosity, ST, XSPH)", "continuity pass")  # Verlet's two
+
+
+def pair_loop_ms(phases):
+    """The time of the pair passes that compute the rates, whichever integrator runs them."""
+    return phases[FUSED] if FUSED in phases else phases[PAIR_PASSES[0]] + phases[PAIR_PASSES[1]]
+
+
 def phase_times(sim, repeat):
     """Time of each compiled phase on the current state (ms per call)."""
     it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
@@ -161,8 +170,19 @@ def phase_times(sim, repeat):
     }
     if sim.features.wall == WallModel.DUMMY:
         out["dummy wall pressure"] = median_ms(lambda: passes.wall_state(S, prm, g, (W.p, P.rho, W.c), W.nbr), repeat)
-    out["fused pair loop (continuity, momentum, ST, XSPH)"] = median_ms(
-        lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
+    f = sim.features
+    if f.csf or f.shifting or f.kernel_correction or f.velocity_gradient:  # as integrate.make_integrator
+        out["volume moments (g_i, B_i, grad v_i)"] = median_ms(
+            lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
+    if f.verlet:  # the default integrator's two pair passes (integrate.make_integrator)
+        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
+                                        repeat)
+        out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
+                                        repeat)
+    else:
+        out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
+    if f.csf:
+        out["CSF curvature and force"] = median_ms(lambda: passes.csf_acceleration(S, prm, g, (P.acc,), W.nbr), repeat)
     if sim.features.shepard:
         shep = median_ms(lambda: passes.shepard_density(S, prm, g, (W.scratch,), W.nbr), repeat)
         out[f"Shepard (1 in {sim.case.physics.shepard_interval} steps, amortised)"] = shep / sim.case.physics.shepard_interval
@@ -283,7 +303,7 @@ def run_suite(a):
                                 "particle_steps_per_s": run["particle_steps_per_s"],
                                 "n_fluid": r["n_fluid"], "ns_per_particle_step": run["ns_per_particle_step"],
                                 "ns_per_fluid_particle_step": run["ns_per_fluid_particle_step"],
-                                "pair_loop_ms": run["phases_ms"]["fused pair loop (continuity, momentum, ST, XSPH)"],
+                                "pair_loop_ms": pair_loop_ms(run["phases_ms"]),
                                 "bytes_per_particle": r["memory"]["state_and_buffers_bytes_per_particle"]})
         print(f"  measured {label}", file=sys.stderr)
     out["features"] = feature_comparison(max(threads), a.repeat)
