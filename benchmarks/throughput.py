@@ -171,7 +171,7 @@ def phase_times(sim, repeat):
     if sim.features.wall == WallModel.DUMMY:
         out["dummy wall pressure"] = median_ms(lambda: passes.wall_state(S, prm, g, (W.p, P.rho, W.c), W.nbr), repeat)
     f = sim.features
-    if f.csf or f.shifting or f.kernel_correction or f.velocity_gradient:  # as integrate.make_integrator
+    if f.volume_moments:
         out["volume moments (g_i, B_i, grad v_i)"] = median_ms(
             lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
     if f.verlet:  # the default integrator's two pair passes (integrate.make_integrator)

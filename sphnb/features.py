@@ -41,6 +41,13 @@ class Features(NamedTuple):
         return self.scheme == Scheme.RIEMANN_RECONSTRUCTED
 
     @property
+    def volume_moments(self):
+        """The step runs passes.volume_moments: colour gradient and div r (CSF normals,
+        shifting's free surface), the kernel correction B_i, and grad v_i for the reconstructed
+        Riemann solver."""
+        return self.csf or bool(self.shifting) or bool(self.kernel_correction) or self.velocity_gradient
+
+    @property
     def pairwise(self):
         return self.surface_tension == SurfaceTensionModel.PAIRWISE
 

@@ -349,9 +349,7 @@ def make_integrator(passes, cache=True):
     DUMMY = features.wall == WallModel.DUMMY
     SHEPARD = bool(features.shepard)
     CSF = features.csf
-    # colour gradient, div r and B_i: CSF normals, shifting's surface, the kernel correction; grad v_i:
-    # the reconstructed Riemann solver
-    MOMENTS = CSF or bool(features.shifting) or bool(features.kernel_correction) or features.velocity_gradient
+    MOMENTS = features.volume_moments
     VERLET = features.verlet
     fluid_rates = passes.fluid_rates
     momentum_rates = passes.momentum_rates

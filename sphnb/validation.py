@@ -354,8 +354,11 @@ def splash_metrics(path, case):
     f0 = all_frames[0][1]
     drop = (f0["kind"] == FLUID) & (f0["x"][:, 1] > case.fluids[0].upper[1] + 0.5 * case.nearest_spacing)
     y0 = case.droplets[0].centre[1]
-    t_contact = ref.splash_contact_time(y0 - case.droplets[0].radius - case.fluids[0].upper[1], case.gravity_magnitude)
-    impact = math.sqrt(2 * case.gravity_magnitude * (y0 - case.droplets[0].radius - case.fluids[0].upper[1]))
+    v0 = -case.droplets[0].velocity[1]  # downwards
+    g = case.gravity_magnitude
+    gap = y0 - case.droplets[0].radius - case.fluids[0].upper[1]
+    t_contact = ref.splash_contact_time(gap, g, v0)
+    impact = ref.splash_impact_speed(gap, g, v0)
     fall_err, pen_t, pen_y = 0.0, [], []
     a0 = all_frames[0][1]["attrs"]
     mass_drift, area_drift, gap = 0.0, 0.0, math.inf
@@ -363,7 +366,7 @@ def splash_metrics(path, case):
         gap = min(gap, nearest_distance(f["x"][_fluid(f)]))
         if t < t_contact - 0.02:
             yc = _droplet_centroid(f, drop)[1]
-            fall_err = max(fall_err, abs(yc - (y0 - 0.5 * case.gravity_magnitude * t * t)))
+            fall_err = max(fall_err, abs(yc - (y0 - v0 * t - 0.5 * g * t * t)))
         if t_contact + 0.01 <= t <= t_contact + 0.08:
             pen_t.append(t)
             pen_y.append(float(np.min(f["x"][drop, 1])))

@@ -2,7 +2,6 @@
 just above the value measured at that resolution, so a real regression fails.
 The full-resolution runs are `sphnb validate` benchmark runs, not tests."""
 import math
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -180,21 +179,21 @@ def test_capillary_splash_coarse(tmp_path):
     2.44 and 2.74 mm here, against 2.43 and 2.68 mm at 0.1 mm (benchmarks/capillary_splash.py):
     surface tension deepens the early crater by 0.25 to 0.3 mm at both resolutions. Masses are
     exact and the energy monitor does not stop either run."""
-    from sphnb.case import load_case
+    from conftest import case_from
+    from sphnb.options import FLUID
     from sphnb.output import read_frame
     from sphnb.solver import Simulation
 
     depth = {}
     for sigma in (0.0, 0.0728):
-        case = load_case(Path(__file__).resolve().parents[1] / "configs" / "capillary_splash.toml", overrides=[
-            "lattice.spacing=0.00014", "smoothing.h=0.000182149", f"physics.surface_tension={sigma}",
-            "time.end=0.008", "output.checkpoint_interval=0"])
+        case = case_from("capillary_splash", "lattice.spacing=0.00014", "smoothing.h=0.000182149",
+                         f"physics.surface_tension={sigma}", "time.end=0.008", "output.checkpoint_interval=0")
         sim = Simulation.from_case(case, out_dir=tmp_path / f"sigma={sigma}")
-        m0 = float(np.sum(sim.state.m[sim.state.kind == 0]))
+        m0 = float(np.sum(sim.state.m[sim.state.kind == FLUID]))
         sim.run()
         f = read_frame(sim.run_path, -1)
         assert f["attrs"]["t"] == pytest.approx(0.008)
-        assert float(np.sum(f["m"][f["kind"] == 0])) == m0
+        assert float(np.sum(f["m"][f["kind"] == FLUID])) == m0
         depth[sigma] = case.fluids[0].upper[1] - f["attrs"]["gauge.impact.height"]
     assert depth[0.0] == pytest.approx(2.43e-3, abs=0.15e-3)
     assert depth[0.0728] == pytest.approx(2.68e-3, abs=0.15e-3)
