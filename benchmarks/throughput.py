@@ -151,6 +151,7 @@ def median_ms(fn, repeat):
 
 FUSED = "fused pair loop (continuity, momentum, ST, XSPH)"  # the predictor-corrector's one pair pass
 PAIR_PASSES = ("momentum pass (pressure, viscosity, ST, XSPH)", "continuity pass")  # Verlet's two
+MOMENTS = "volume moments (g_i, B_i, grad v_i)"
 
 
 def pair_loop_ms(phases):
@@ -171,15 +172,16 @@ def phase_times(sim, repeat):
     if sim.features.wall == WallModel.DUMMY:
         out["dummy wall pressure"] = median_ms(lambda: passes.wall_state(S, prm, g, (W.p, P.rho, W.c), W.nbr), repeat)
     f = sim.features
-    if f.volume_moments:
-        out["volume moments (g_i, B_i, grad v_i)"] = median_ms(
-            lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
-    if f.verlet:  # the default integrator's two pair passes (integrate.make_integrator)
-        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
-                                        repeat)
-        out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
-                                        repeat)
+    sched = (W.blocks, W.colour_start, W.block_owner)
+    if f.verlet:  # the default integrator's passes, each pair once (integrate.make_integrator)
+        if f.volume_moments:
+            out[MOMENTS] = median_ms(lambda: passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched), repeat)
+        out[PAIR_PASSES[0]] = median_ms(
+            lambda: passes.momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.wide), W.nbr, sched), repeat)
+        out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, sched), repeat)
     else:
+        if f.volume_moments:
+            out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
         out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
     if f.csf:
         out["CSF curvature and force"] = median_ms(lambda: passes.csf_acceleration(S, prm, g, (P.acc,), W.nbr), repeat)

@@ -15,8 +15,12 @@ Along a periodic axis the cells tile the period exactly (at least 2 REACH + 1 of
 the padding cells stay empty, the walk wraps cell indices, and separations are minimum
 images.
 
-`make_neighbour_walk` builds the only neighbour walk of sphnb: every pass, the test
-helper `grid_pairs` and the diagnostics list their neighbours through it.
+`make_neighbour_walk` builds the neighbour walks of sphnb: every pass, the test helper
+`grid_pairs` and the diagnostics list their neighbours through it. Its `forward_walk`
+lists only the half of a particle's neighbours that come after it (later rows of its own
+cell and the next REACH cells of its x-row, then the rows of the block above), so that every
+pair is found once: the walk of the each-pair-once passes (sphnb.loops.pair_once_pass),
+which run over the blocks of `block_schedule`.
 """
 import functools
 import math
@@ -35,6 +39,8 @@ OUT_OF_DOMAIN = -1
 #: cells per kernel support: neighbours lie within REACH cells in each direction
 REACH = 2
 SIDE = 2 * REACH + 1
+#: the smallest side, in cells, of a block of the each-pair-once passes (block_schedule)
+BLOCK_CELLS = 2 * REACH
 
 
 class GridParams(NamedTuple):
@@ -119,6 +125,46 @@ def make_grid_spec(lower, upper, support, periodic=None):
     n = [int(np.ceil(extent[a] / cells[a] - 1e-9)) + 2 * REACH for a in range(dim)]
     return GridSpec(origin=tuple(float(v) for v in lower), upper=tuple(float(v) for v in upper),
                     cell=tuple(cells), counts=tuple(n), periodic=periodic)
+
+
+def block_schedule(spec):
+    """Blocks of the grid's cells for the each-pair-once passes, and their colours.
+
+    Along each axis the real cells are cut into blocks at least BLOCK_CELLS wide, coloured
+    alternately 0, 1, 0, 1, ... (a periodic axis with an odd number of blocks gives its last
+    block colour 2, so that two neighbours across the seam differ). A pass found from a
+    particle of a block reaches particles at most REACH cells outside it, so the particles
+    written from two blocks of one colour never overlap: the blocks of a colour can run on
+    any threads at once, and each particle's sums add up in the same order for any number of
+    threads.
+
+    Returns (blocks, colour_start): `blocks` (n, 6) int64, rows [x0, x1, y0, y1, z0, z1) in
+    the padded cell coordinates of the grid (z: [0, 1) in 2-D), sorted by colour; the blocks
+    of colour c are rows colour_start[c] to colour_start[c + 1] - 1."""
+    axes = []
+    for a in range(3):
+        if a >= spec.dim:
+            axes.append(([0, 1], [0], 1))
+            continue
+        real = spec.counts[a] - 2 * REACH
+        n = max(1, real // BLOCK_CELLS)
+        edges = [REACH + k * real // n for k in range(n + 1)]
+        colours = [k % 2 for k in range(n)]
+        if spec.periodic[a] and n > 1 and n % 2 == 1:
+            colours[-1] = 2
+        axes.append((edges, colours, max(colours) + 1))
+    (ex, cx, nx), (ey, cy, ny), (ez, cz, nz) = axes
+    rows = []
+    for kz in range(len(cz)):
+        for ky in range(len(cy)):
+            for kx in range(len(cx)):
+                colour = (cz[kz] * ny + cy[ky]) * nx + cx[kx]
+                rows.append((colour, ex[kx], ex[kx + 1], ey[ky], ey[ky + 1], ez[kz], ez[kz + 1]))
+    rows.sort(key=lambda r: r[0])  # stable: within a colour, z, y, x order
+    blocks = np.array([r[1:] for r in rows], dtype=np.int64).reshape(-1, 6)
+    colours = np.array([r[0] for r in rows], dtype=np.int64)
+    colour_start = np.searchsorted(colours, np.arange(nx * ny * nz + 1)).astype(np.int64)
+    return blocks, colour_start
 
 
 # ------------------------------------------------------------------ binning and reordering
@@ -235,6 +281,7 @@ class NeighbourWalk(NamedTuple):
     ranges: int
     row_range: object
     walk: object
+    forward_walk: object
 
 
 def make_neighbour_walk(dim, periodic):
@@ -304,21 +351,52 @@ def make_neighbour_walk(dim, periodic):
         return cell_start[base + a], cell_start[base + b]
 
     @closure
+    def within(xi, first, end, x, lengths, radius2, out, count):
+        """List rows first to end - 1 after out[count - 1], keeping those within the radius."""
+        for j in range(first, end):
+            r2 = norm2(wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic))
+            out[count] = j
+            count += np.int64((r2 < radius2) & (r2 > 0.0))
+        return count
+
+    @closure
     def walk(xi, ci, x, cell_start, g, radius2, out):
         lengths = grid_lengths(g, dim)
         count = 0
         for k in range(RANGES):
             first, end = row_range(ci, k, g, cell_start)
-            for j in range(first, end):
-                r2 = norm2(wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic))
-                out[count] = j
-                count += np.int64((r2 < radius2) & (r2 > 0.0))
+            count = within(xi, first, end, x, lengths, radius2, out, count)
+        return count
+
+    # the block's rows in row_range's order (dy fastest, then dz): the x-row of the particle's
+    # own cell is the middle one, and the rows after it are the block's upper half
+    CENTRE = (SIDE ** (dim - 1) - 1) // 2
+
+    @closure
+    def forward_walk(i, xi, ci, x, cell_start, g, radius2, out):
+        """Like `walk`, for the neighbours j that come after row i: the later rows of i's cell and
+        the particles of the next REACH cells along x (wrapped across a periodic x), then every
+        row of the block after the middle one. Each pair of neighbours is listed from exactly one
+        of its two particles."""
+        lengths = grid_lengths(g, dim)
+        nx = g.nx
+        cx = ci % nx
+        base = ci - cx
+        last = nx - REACH - 1  # the last real cell of a row
+        end_cell = min(cx + REACH, last) if px else cx + REACH
+        count = within(xi, i + 1, cell_start[base + end_cell + 1], x, lengths, radius2, out, 0)
+        if px and cx + REACH > last:  # the rest of the row, at its left end
+            count = within(xi, cell_start[base + REACH], cell_start[base + REACH + cx + REACH - last], x, lengths,
+                           radius2, out, count)
+        for k in range((CENTRE + 1) * n_segments, RANGES):
+            first, end = row_range(ci, k, g, cell_start)
+            count = within(xi, first, end, x, lengths, radius2, out, count)
         return count
 
     key = f"dim={dim},periodic={periodic}"
-    for fn in (row_span, wrap_row, row_range, walk):
+    for fn in (row_span, wrap_row, row_range, within, walk, forward_walk):
         specialise(fn, key)  # cached passes embed them: a name of their own per geometry
-    return NeighbourWalk(RANGES, row_range, walk)
+    return NeighbourWalk(RANGES, row_range, walk, forward_walk)
 
 
 # ------------------------------------------------------------------ checks for the tests
@@ -338,23 +416,27 @@ def brute_force_pairs(x, radius, lengths=None):
     return set(zip(i.tolist(), j.tolist()))
 
 
-def grid_pairs(x, spec, radius):
-    """Pairs with 0 < r < `radius` found through the grid and the neighbour walk, as original
-    row indices (for tests)."""
-    dim = spec.dim
+def _sorted_for_grid(x, spec):
+    """(sorted positions, order, cell of each sorted row, cell_start, the fullest cell) for tests."""
     n = x.shape[0]
-    g = spec.params()
-    sort, all_neighbours = _pair_finder(dim, spec.periodic)
+    sort = make_sorter(spec.dim)
     cell_of = np.empty(n, np.int64)
     cell_start = np.empty(spec.n_cells + 2, np.int64)
     order = np.empty(n, np.int64)
     cell_sorted = np.empty(n, np.int64)
-    bad, most = sort(np.ascontiguousarray(x, dtype=np.float64), np.zeros(n, np.int8), g, cell_of, cell_start,
-                     order, cell_sorted)
+    bad, most = sort(np.ascontiguousarray(x, dtype=np.float64), np.zeros(n, np.int8), spec.params(), cell_of,
+                     cell_start, order, cell_sorted)
     if bad >= 0:
         raise ValueError(f"particle {bad} lies outside the grid")
-    xs = np.ascontiguousarray(x[order], dtype=np.float64)
-    found = all_neighbours(xs, cell_sorted, cell_start, g, radius * radius, max(1, most) * spec.block_cells())
+    return np.ascontiguousarray(x[order], dtype=np.float64), order, cell_sorted, cell_start, most
+
+
+def grid_pairs(x, spec, radius):
+    """Pairs with 0 < r < `radius` found through the grid and the neighbour walk, as original
+    row indices (for tests)."""
+    xs, order, cell_sorted, cell_start, most = _sorted_for_grid(x, spec)
+    found = _pair_finder(spec.dim, spec.periodic)[0](xs, cell_sorted, cell_start, spec.params(), radius * radius,
+                                                     max(1, most) * spec.block_cells())
     pairs = set()
     for i, j in found:
         a, b = int(order[i]), int(order[j])
@@ -362,10 +444,25 @@ def grid_pairs(x, spec, radius):
     return pairs
 
 
+def forward_grid_pairs(x, spec, radius):
+    """Every pair the forward walk lists, block by block of block_schedule, as a list of
+    (colour, block, i, j) with original row indices i, j (for tests: each pair must come once,
+    and the particles two blocks of one colour touch must differ)."""
+    xs, order, cell_sorted, cell_start, most = _sorted_for_grid(x, spec)
+    blocks, colour_start = block_schedule(spec)
+    found = _pair_finder(spec.dim, spec.periodic)[1](xs, cell_sorted, cell_start, spec.params(), radius * radius,
+                                                     max(1, most) * spec.block_cells(), blocks)
+    colour_of = np.repeat(np.arange(len(colour_start) - 1), np.diff(colour_start))
+    return [(int(colour_of[b]), b, int(order[i]), int(order[j])) for b, i, j in found]
+
+
 @functools.lru_cache(maxsize=None)
 def _pair_finder(dim, periodic):
-    """The sort and a brute listing of every particle's neighbours, compiled once per kind of grid."""
-    walk = make_neighbour_walk(dim, periodic).walk
+    """Brute listings of every particle's neighbours (all, and forward by block), compiled once
+    per kind of grid."""
+    neighbours = make_neighbour_walk(dim, periodic)
+    walk = neighbours.walk
+    forward_walk = neighbours.forward_walk
 
     @nb.njit
     def all_neighbours(x, cell_sorted, cell_start, g, radius2, capacity):
@@ -377,4 +474,18 @@ def _pair_finder(dim, periodic):
                 pairs.append((i, out[k]))
         return pairs
 
-    return make_sorter(dim), all_neighbours
+    @nb.njit
+    def forward_neighbours(x, cell_sorted, cell_start, g, radius2, capacity, blocks):
+        out = np.empty(capacity, np.int64)
+        pairs = []
+        for b in range(blocks.shape[0]):
+            for cz in range(blocks[b, 4], blocks[b, 5]):
+                for cy in range(blocks[b, 2], blocks[b, 3]):
+                    row = (cz * g.ny + cy) * g.nx
+                    for i in range(cell_start[row + blocks[b, 0]], cell_start[row + blocks[b, 1]]):
+                        count = forward_walk(i, load(x, i, dim), cell_sorted[i], x, cell_start, g, radius2, out)
+                        for k in range(count):
+                            pairs.append((b, i, out[k]))
+        return pairs
+
+    return all_neighbours, forward_neighbours

@@ -352,12 +352,15 @@ def make_integrator(passes, cache=True):
     MOMENTS = features.volume_moments
     VERLET = features.verlet
     fluid_rates = passes.fluid_rates
-    momentum_rates = passes.momentum_rates
-    continuity_rates = passes.continuity_rates
     wall_state = passes.wall_state
     shepard_density = passes.shepard_density
     volume_moments = passes.volume_moments
     csf_acceleration = passes.csf_acceleration
+    # Verlet's passes visit each pair once (sphnb.loops.pair_once_pass); the predictor-corrector
+    # keeps the gather loops, whose fused pass computes both halves in one sweep
+    momentum_once = passes.momentum_once
+    continuity_once = passes.continuity_once
+    moments_once = passes.moments_once
     stepper = make_stepper(DIM, tuple(features.periodic), cache)
     equation_of_state = stepper.equation_of_state
     fields = stepper.fields
@@ -381,25 +384,27 @@ def make_integrator(passes, cache=True):
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
         if MOMENTS:
-            volume_moments(S, prm, g, (W.colour,), nbr)
-
-    # the pass that computes the acceleration: Verlet's momentum half, or the fused loop of the
-    # predictor-corrector, which computes drho in the same sweep
-    force_rates = momentum_rates if VERLET else fluid_rates
+            if VERLET:
+                moments_once(S, prm, g, (W.colour,), nbr, (W.blocks, W.colour_start, W.block_owner))
+            else:
+                volume_moments(S, prm, g, (W.colour,), nbr)
 
     @jit
     def momentum(P, W, prm, g, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
-        force_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+        if VERLET:
+            momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.wide), nbr, (W.blocks, W.colour_start, W.block_owner))
+        else:
+            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
             csf_acceleration(S, prm, g, (P.acc,), nbr)
 
     @jit
     def continuity(P, W, prm, g, nbr):
         """drho/dt (Verlet's second pass), with the walls and moments of the same step."""
-        continuity_rates(fields(P, W), prm, g, (P.drho, P.acc, P.xsph), nbr)
+        continuity_once(fields(P, W), prm, g, (P.drho,), nbr, (W.blocks, W.colour_start, W.block_owner))
 
     @jit
     def evaluate(P, W, prm, g, nbr):

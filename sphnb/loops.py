@@ -21,6 +21,22 @@ holds, folded with `near_pair` (same signature as `pair`) after the first: the p
 surface-tension force acts over a quarter of the support, and its own list keeps its
 polynomial off the other neighbours.
 
+`pair_once_pass` is the other CPU shell, for passes whose pair terms are symmetric: it
+visits every pair once, from the particle listed first (sphnb.grid's forward walk), and
+adds the pair's share to both particles' sums. The blocks of cells of one colour
+(sphnb.grid.block_schedule) run on the threads at once; their writes never meet, and each
+particle's sums are added in an order fixed by the grid alone, so these results too are
+the same for any number of threads. Such a pass provides
+    zero(i, S, prm, out)         clear the sums of row i in `out` (every row is cleared)
+    begin(i, S, prm)             -> (mine, acc): fluid i's own values, and zeroed sums
+    terms(a, b, d, r2, S, prm, mine, acc) -> (acc, share): fluid a's sums with neighbour b
+                                 added, and b's share of the pair (used where b is fluid;
+                                 d = x_a - x_b)
+    add(out, i, sums)            add sums (an `acc`) to the sums of row i
+    finish(i, S, prm, out)       turn the sums of row i into the pass's result
+A fluid particle keeps its own values and sums in registers over its listed neighbours;
+a wall particle listed first hands each fluid neighbour that neighbour's share.
+
 `S` is a named tuple of the arrays the pass reads and `out` a plain tuple of the arrays
 it writes. Two numba pitfalls shape this: stores through a named tuple's attribute
 inside `prange` are lost, and so are stores to an array bound by tuple unpacking
@@ -36,6 +52,7 @@ from numba.core.caching import FunctionCache, NullCache
 
 from .grid import grid_lengths, make_neighbour_walk
 from .jit import FASTMATH, specialise
+from .options import FLUID
 from .vec import load, norm2, sub, wrap_separation
 
 # scratch lists per thread: the neighbour list and the shorter list of the second sweep
@@ -200,5 +217,93 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
         for b in nb.prange((n + BLOCK - 1) // BLOCK):
             i0 = np.int64(b) * BLOCK  # prange indices are unsigned: keep integer arithmetic signed
             block(i0, min(n, i0 + BLOCK), S, prm, g, out, nbr[nb.get_thread_id()])
+
+    return run, block
+
+
+def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
+    """The each-pair-once CPU shell: (run, block) for one pass (see the module docstring).
+
+    run(S, prm, g, out, nbr, sched) clears every row's sums, then visits the blocks of
+    `sched` = (blocks, colour_start, owner) colour by colour (sphnb.grid.block_schedule;
+    `owner` is an int64 scratch array of one entry per block), and finishes every row.
+    Within a colour each of the nbr.shape[0] workers takes a run of consecutive blocks
+    holding about its share of the particles, counted afresh at every call. Which thread
+    runs a block does not change what it computes.
+    block(b, S, prm, g, out, lst, blocks) visits the pairs found from the particles of block b."""
+    periodic = tuple(bool(p) for p in periodic)
+    forward_walk = make_neighbour_walk(dim, periodic).forward_walk
+    jit = nb.njit(cache=cache, fastmath=FASTMATH, error_model="numpy")
+
+    @jit
+    def block(b, S, prm, g, out, lst, blocks):
+        x = S.x
+        kind = S.kind
+        cell_start = S.cell_start
+        lengths = grid_lengths(g, dim)
+        for cz in range(blocks[b, 4], blocks[b, 5]):
+            for cy in range(blocks[b, 2], blocks[b, 3]):
+                row = (cz * g.ny + cy) * g.nx
+                for i in range(cell_start[row + blocks[b, 0]], cell_start[row + blocks[b, 1]]):
+                    xi = load(x, i, dim)
+                    count = forward_walk(i, xi, S.cell[i], x, cell_start, g, prm.support2, lst)
+                    if kind[i] == FLUID:
+                        mine, acc = begin(i, S, prm)
+                        for k in range(count):
+                            j = lst[k]
+                            d = wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic)
+                            acc, share = terms(i, j, d, norm2(d), S, prm, mine, acc)
+                            if kind[j] == FLUID:
+                                add(out, j, share)
+                        add(out, i, acc)
+                    else:  # a wall particle: its fluid neighbours' shares, seen from them
+                        for k in range(count):
+                            j = lst[k]
+                            if kind[j] == FLUID:
+                                d = wrap_separation(sub(load(x, j, dim), xi), lengths, periodic)
+                                mine, acc = begin(j, S, prm)
+                                acc, share = terms(j, i, d, norm2(d), S, prm, mine, acc)
+                                add(out, j, acc)
+
+    @jit
+    def particles_in(b, g, cell_start, blocks):
+        n = 0
+        for cz in range(blocks[b, 4], blocks[b, 5]):
+            for cy in range(blocks[b, 2], blocks[b, 3]):
+                row = (cz * g.ny + cy) * g.nx
+                n += cell_start[row + blocks[b, 1]] - cell_start[row + blocks[b, 0]]
+        return n
+
+    @jit
+    def share_out(b0, b1, g, cell_start, blocks, owner, workers):
+        """owner[b] = the worker of block b: runs of consecutive blocks, about equal in particles."""
+        total = 0
+        for b in range(b0, b1):
+            total += particles_in(b, g, cell_start, blocks)
+        before = 0
+        for b in range(b0, b1):
+            owner[b] = min(workers - 1, (before * workers) // max(total, 1))
+            before += particles_in(b, g, cell_start, blocks)
+
+    @parallel_jit(cache)
+    def run(S, prm, g, out, nbr, sched):
+        blocks = sched[0]
+        colour_start = sched[1]
+        owner = sched[2]
+        n = S.x.shape[0]
+        for i in nb.prange(n):
+            zero(i, S, prm, out)
+        workers = nbr.shape[0]  # one list per thread (numba's get_num_threads would keep this off the disk cache)
+        for c in range(colour_start.shape[0] - 1):
+            b0 = colour_start[c]
+            b1 = colour_start[c + 1]
+            share_out(b0, b1, g, S.cell_start, blocks, owner, workers)
+            for t in nb.prange(workers):
+                lst = nbr[nb.get_thread_id(), 0]
+                for b in range(b0, b1):
+                    if owner[b] == t:
+                        block(b, S, prm, g, out, lst, blocks)
+        for i in nb.prange(n):
+            finish(i, S, prm, out)
 
     return run, block

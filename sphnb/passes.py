@@ -29,7 +29,7 @@ import numba as nb
 import numpy as np
 
 from .features import NO_WALL
-from .loops import disk_cached, gather_pass, inline_jit
+from .loops import disk_cached, gather_pass, inline_jit, pair_once_pass
 from .params import gravity
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, Scheme, WallModel
 from .physics.correction import (
@@ -73,6 +73,16 @@ class Fields(NamedTuple):
     colour: np.ndarray  # (N, colour_width): colour gradient g_i, div r_i, correction B_i [, grad v_i]
 
 
+class OnceParts(NamedTuple):
+    """The functions of one each-pair-once pass (sphnb.loops.pair_once_pass)."""
+
+    zero: object
+    begin: object
+    terms: object
+    add: object
+    finish: object
+
+
 class PassParts(NamedTuple):
     """The functions of one pass, as a loop shell takes them (sphnb.loops)."""
 
@@ -98,10 +108,12 @@ class Passes:
 
 
 def _compile(parts, dim, periodic, tag, cache):
-    """Wrap every pass of `parts` in the CPU shell, with disk-cache entries under `tag`."""
+    """Wrap every pass of `parts` in its CPU shell (gather_pass, or pair_once_pass for OnceParts),
+    with disk-cache entries under `tag`."""
     compiled = {}
     for name, p in parts.items():
-        run, block = gather_pass(dim, periodic, *p, cache=cache)
+        shell = pair_once_pass if isinstance(p, OnceParts) else gather_pass
+        run, block = shell(dim, periodic, *p, cache=cache)
         disk_cached(block, f"passes.{name}.block:{tag}")
         compiled[name] = disk_cached(run, f"passes.{name}:{tag}")
     return compiled
@@ -290,6 +302,43 @@ def make_passes(features, cache=True):
     FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
     jit = inline_jit(cache)
 
+    # ---------------------------------------------------------------- pair states
+
+    @jit
+    def neighbour_velocity(v_i, j, k_j, S, prm):
+        """v_j of fluid j; for a dummy wall particle the mirror image of v_i in the wall (free
+        slip), or -v_i (no slip)."""
+        if k_j == FLUID:
+            return load(S.v, j, DIM)
+        if FREE_SLIP:
+            n_w = take(wall_side(S.x[j, 0], prm.tank_x), wall_side(S.x[j, 1], prm.tank_y),
+                       wall_side(S.x[j, DIM - 1], prm.tank_z), DIM)
+            return slip_mirror_velocity(v_i, scale(1.0 / np.sqrt(norm2(n_w)), n_w))
+        return mirror_velocity(v_i)
+
+    @jit
+    def pair_state(v_i, v_j, rho_i, rho_j, p_i, p_j, c_i, c_j, d, r, reconstruct, g_i, g_j, prm):
+        """(p*, v*) of the pair (physics.riemann; docs/method.md, "Pair states"): the scheme's
+        solver, the reconstructed one where `reconstruct` (both supports full, grad v_i and
+        grad v_j given), the limited one elsewhere. Symmetric: swapping i and j (and d -> -d)
+        gives the same p* and v*."""
+        if SCHEME == Scheme.CLASSIC:
+            return 0.5 * (p_i + p_j), scale(0.5, add(v_i, v_j))
+        rho_bar = 0.5 * (rho_i + rho_j)
+        e = scale(1.0 / r, d)
+        u_l = -dot(v_i, e)
+        u_r = -dot(v_j, e)
+        dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
+        if SCHEME == Scheme.RIEMANN:
+            p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
+        elif reconstruct:
+            du = reconstructed_jump(u_l - u_r, r, e, g_i, g_j)
+            p_star, u_star = riemann_reconstructed(u_l, u_r, p_i - dp_h, p_j + dp_h, du, rho_bar,
+                                                   0.5 * (c_i + c_j))
+        else:  # the limited solver (with reconstruction: at free surfaces and for wall pairs)
+            p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
+        return p_star, interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
+
     # ---------------------------------------------------------------- fluid rates
 
     def rates_parts(DENSITY, MOMENTUM):
@@ -326,14 +375,7 @@ def make_passes(features, cache=True):
                 if MOMENTUM:
                     a = axpy(a, lennard_jones_wall(r, prm.lj_r0, prm.lj_d), d)
                 return s_rho, a, f, xs, near, s_t, s_d
-            if k_j == FLUID:
-                v_j = load(S.v, j, DIM)
-            elif FREE_SLIP:  # a dummy wall particle: v_i mirrored in the wall
-                n_w = take(wall_side(S.x[j, 0], prm.tank_x), wall_side(S.x[j, 1], prm.tank_y),
-                           wall_side(S.x[j, DIM - 1], prm.tank_z), DIM)
-                v_j = slip_mirror_velocity(v_i, scale(1.0 / np.sqrt(norm2(n_w)), n_w))
-            else:  # ... or its image -v_i (no slip)
-                v_j = mirror_velocity(v_i)
+            v_j = neighbour_velocity(v_i, j, k_j, S, prm)
             rho_j = S.rho[j]
             p_j = S.p[j]
             c_j = S.c[j]
@@ -341,25 +383,12 @@ def make_passes(features, cache=True):
             fw = wendland_dw_over_r(r, prm.h, prm.a_d)
             grad = scale(fw, d)
             rho_bar = 0.5 * (rho_i + rho_j)
-            if SCHEME == Scheme.CLASSIC:
-                p_star = 0.5 * (p_i + p_j)
-                v_star = scale(0.5, add(v_i, v_j))
-            else:
-                e = scale(1.0 / r, d)
-                u_l = -dot(v_i, e)
-                u_r = -dot(v_j, e)
-                dp_h = hydrostatic_half_difference(rho_bar, gravity(prm, DIM), d)
-                if SCHEME == Scheme.RIEMANN:
-                    p_star, u_star = riemann_acoustic(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_i * c_i, rho_j * c_j)
-                elif RECONSTRUCT and full_i and k_j == FLUID and S.colour[j, DIM] >= FULL_DIV_R:
-                    # both supports full (div r, volume_moments): at a free surface the gradient is
-                    # blended out and a thin jet is all surface, so the limited solver stays there
-                    du = reconstructed_jump(u_l - u_r, r, e, g_i, load_matrix(S.colour, j, GRAD_V, DIM))
-                    p_star, u_star = riemann_reconstructed(u_l, u_r, p_i - dp_h, p_j + dp_h, du, rho_bar,
-                                                           0.5 * (c_i + c_j))
-                else:  # the limited solver (with reconstruction: at free surfaces and for wall pairs)
-                    p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
-                v_star = interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
+            # both supports full (div r, volume_moments): at a free surface the gradient is
+            # blended out and a thin jet is all surface, so the limited solver stays there
+            full_pair = RECONSTRUCT and full_i and k_j == FLUID and S.colour[j, DIM] >= FULL_DIV_R
+            g_j = load_matrix(S.colour, j, GRAD_V, DIM) if full_pair else zero_matrix(DIM)
+            p_star, v_star = pair_state(v_i, v_j, rho_i, rho_j, p_i, p_j, c_i, c_j, d, r, full_pair, g_i, g_j,
+                                        prm)
             vol_j = geometric_volume(m_j, rho_j, k_j, prm.rho0)  # a wall particle fills its tile
             # the gradient of the pair's pressure and continuity terms: B_ij grad_i W_ij with the
             # kernel correction (physics.correction), the same in both, so that the pressure force's
@@ -441,6 +470,244 @@ def make_passes(features, cache=True):
     momentum_rates = rates_parts(False, True)
     continuity_rates = rates_parts(True, False)
 
+    # ---------------------------------------------------------------- the same, each pair once
+
+    SHIFT_SUMS = 0  # columns of the extra sums (W.wide) of the momentum pass: s_t, s_d, near
+    DECLUMP_SUMS = DIM
+    NEAR_SURFACE = 2 * DIM
+    MATRIX = DIM + 1  # first column of M_i, then B_i, in the colour buffer
+
+    @jit
+    def clear_row(a, i):
+        for k in range(a.shape[1]):
+            a[i, k] = 0.0
+
+    def once_parts(DENSITY):
+        """Verlet's two passes with each pair visited once (sphnb.loops.pair_once_pass): the pair
+        terms of `rates_parts` for fluid a from neighbour b and, with the same p* and v* (both
+        symmetric in the pair), b's share from a. DENSITY: the continuity pass (out = (drho,));
+        else the momentum pass (out = (drho, accel, xsph, sums), sums: W.wide). Continuity keeps
+        the limited solver, as in rates_parts."""
+        RECONSTRUCT = SCHEME == Scheme.RIEMANN_RECONSTRUCTED and not DENSITY
+
+        @jit
+        def once_zero(i, S, prm, out):
+            if DENSITY:
+                out[0][i] = 0.0
+            else:
+                clear_row(out[1], i)
+                clear_row(out[2], i)
+                clear_row(out[3], i)
+
+        @jit
+        def once_begin(i, S, prm):
+            rho_i = S.rho[i]
+            b_i = load_matrix(S.colour, i, MATRIX, DIM) if KERNEL_CORRECTION else identity(DIM)
+            g_i = load_matrix(S.colour, i, GRAD_V, DIM) if RECONSTRUCT else zero_matrix(DIM)
+            full_i = S.colour[i, DIM] >= FULL_DIV_R if RECONSTRUCT else False
+            surface_i = at_free_surface(S.colour[i, DIM], DIM) if USE_SHIFT else False
+            own = (load(S.v, i, DIM), rho_i, S.p[i], S.c[i], S.m[i], S.m[i] / rho_i, b_i, g_i, full_i, surface_i)
+            z = zeros(DIM)
+            # sums: the continuity sum, a, the XSPH sum, the shifting gradient, the declumping
+            # gradient, a fluid neighbour at a free surface (shifting)
+            return own, (0.0, z, z, z, z, 0.0)
+
+        @jit
+        def once_terms(a, b, d, r2, S, prm, own, acc):
+            """Fluid a's sums with neighbour b added, and b's share (docs/method.md, "Balance
+            equations"): the continuity terms swap sign with grad W and take the other volume,
+            the forces are equal and opposite up to the masses, XSPH and the shifting and
+            declumping gradients mirror."""
+            v_a, rho_a, p_a, c_a, m_a, vol_a, b_a, g_a, full_a, surface_a = own
+            s_rho, acc_v, xs, s_t, s_d, near = acc
+            z = zeros(DIM)
+            nothing = (0.0, z, z, z, z, 0.0)
+            k_b = S.kind[b]
+            r = np.sqrt(r2)
+            if k_b == REPULSIVE_WALL:
+                if REPULSIVE and not DENSITY:
+                    acc_v = axpy(acc_v, lennard_jones_wall(r, prm.lj_r0, prm.lj_d), d)
+                return (s_rho, acc_v, xs, s_t, s_d, near), nothing
+            both = k_b == FLUID
+            v_b = neighbour_velocity(v_a, b, k_b, S, prm)
+            rho_b = S.rho[b]
+            c_b = S.c[b]
+            m_b = S.m[b]
+            fw = wendland_dw_over_r(r, prm.h, prm.a_d)
+            grad = scale(fw, d)  # grad_a W_ab; grad_b W_ba = -grad
+            rho_bar = 0.5 * (rho_a + rho_b)
+            full_pair = RECONSTRUCT and full_a and both and S.colour[b, DIM] >= FULL_DIV_R
+            g_b = load_matrix(S.colour, b, GRAD_V, DIM) if full_pair else zero_matrix(DIM)
+            p_star, v_star = pair_state(v_a, v_b, rho_a, rho_b, p_a, S.p[b], c_a, c_b, d, r, full_pair, g_a, g_b, prm)
+            vol_b = geometric_volume(m_b, rho_b, k_b, prm.rho0)  # a wall particle fills its tile
+            grad_c = grad
+            if KERNEL_CORRECTION:  # the mean B of a fluid pair, B_a for a wall (physics.correction)
+                grad_c = mean_matvec(b_a, load_matrix(S.colour, b, MATRIX, DIM), grad) if both else matvec(b_a, grad)
+            if DENSITY:
+                s_b = -vol_a * dot(sub(v_b, v_star), grad_c)
+                s_rho += vol_b * dot(sub(v_a, v_star), grad_c)
+                if USE_DIFFUSION and both:  # delta-SPH, folded into the sums (drho = 2 rho s)
+                    rho_h = hydrostatic_density_difference(rho_bar, c_a, c_b, gravity(prm, DIM), d)
+                    s_rho += (0.5 * prm.diffusion / rho_a) * density_diffusion_pair(rho_a, rho_b, rho_h, vol_b, fw)
+                    s_b += (0.5 * prm.diffusion / rho_b) * density_diffusion_pair(rho_b, rho_a, -rho_h, vol_a, fw)
+                return (s_rho, acc_v, xs, s_t, s_d, near), (s_b, z, z, z, z, 0.0)
+            # the pressure force: -2 V_b p* / rho_a B grad_a W on a, its mirror on b
+            fp_a = -2.0 * vol_b * p_star / rho_a
+            fp_b = 2.0 * vol_a * p_star / rho_b
+            acc_b = z
+            if KERNEL_CORRECTION:
+                acc_v = axpy(acc_v, fp_a, grad_c)
+                acc_b = scale(fp_b, grad_c)
+                fp_a = 0.0
+                fp_b = 0.0
+            if USE_AV:
+                pi_ab = monaghan_viscosity(dot(sub(v_a, v_b), d), r2, prm.h, 0.5 * (c_a + c_b), rho_bar,
+                                           prm.alpha, prm.beta)
+                fp_a -= m_b * pi_ab
+                fp_b += m_a * pi_ab
+            acc_v = axpy(acc_v, fp_a, grad)
+            acc_b = axpy(acc_b, fp_b, grad)
+            if USE_VISC:  # no slip: a wall particle moves with -v_a
+                v_bv = v_b if (both or not FREE_SLIP) else mirror_velocity(v_a)
+                acc_v = axpy(acc_v, morris_viscosity_factor(m_b, prm.mu, prm.mu, rho_a, rho_b, fw * r2, r2, prm.h),
+                             sub(v_a, v_bv))
+                acc_b = axpy(acc_b, morris_viscosity_factor(m_a, prm.mu, prm.mu, rho_b, rho_a, fw * r2, r2, prm.h),
+                             sub(v_b, v_a))
+            if USE_PAIR_ST and both and r2 < prm.pair_range * prm.pair_range:  # physics.surface_tension
+                f_ab = pair_surface_force(r, prm.pair_range, prm.pair_strength) / r
+                acc_v = axpy(acc_v, f_ab / m_a, d)
+                acc_b = axpy(acc_b, -f_ab / m_b, d)
+            xs_b = z
+            st_b = z
+            near_b = 0.0
+            if USE_XSPH or USE_SHIFT:
+                w = wendland_w(r, prm.h, prm.a_d)
+                if USE_XSPH and both:
+                    xs = axpy(xs, xsph_weight(m_b, rho_bar, w), sub(v_b, v_a))
+                    xs_b = scale(xsph_weight(m_a, rho_bar, w), sub(v_a, v_b))
+                if USE_SHIFT:  # walls count as volume: nobody is shifted into a wall
+                    weight = shifting_pair_weight(w, prm.w_dx)
+                    s_t = axpy(s_t, vol_b * weight, grad)
+                    st_b = scale(-vol_a * weight, grad)
+                    if both and at_free_surface(S.colour[b, DIM], DIM):
+                        near = 1.0
+                    if surface_a:
+                        near_b = 1.0
+            sd_b = z
+            if USE_DECLUMP and both and r2 < prm.declump_r2:  # below 0.75 dx (method.md, "Declumping")
+                wd = declumping_weight(wendland_w(r, prm.h, prm.a_d), prm.w_declump)
+                s_d = axpy(s_d, vol_b * wd, grad)
+                sd_b = scale(-vol_a * wd, grad)
+            return (s_rho, acc_v, xs, s_t, s_d, near), (0.0, acc_b, xs_b, st_b, sd_b, near_b)
+
+        @jit
+        def once_add(out, i, sums):
+            if DENSITY:
+                drho = out[0]
+                drho[i] += sums[0]
+                return
+            add_into(out[1], i, sums[1])
+            if USE_XSPH:
+                add_into(out[2], i, sums[2])
+            extra = out[3]
+            if USE_SHIFT:
+                for k in range(DIM):
+                    extra[i, SHIFT_SUMS + k] += sums[3][k]
+                extra[i, NEAR_SURFACE] = max(extra[i, NEAR_SURFACE], sums[5])
+            if USE_DECLUMP:
+                for k in range(DIM):
+                    extra[i, DECLUMP_SUMS + k] += sums[4][k]
+
+        @jit
+        def once_finish(i, S, prm, out):
+            if S.kind[i] != FLUID:
+                return
+            if DENSITY:
+                drho = out[0]
+                drho[i] *= 2.0 * S.rho[i]
+                return
+            accel = out[1]
+            xsph = out[2]
+            extra = out[3]
+            add_into(accel, i, gravity(prm, DIM))
+            u = scale(prm.xsph, load(xsph, i, DIM))  # position correction velocity: XSPH and the shifting drift
+            if USE_SHIFT:
+                surface = at_free_surface(S.colour[i, DIM], DIM)  # colour: from volume_moments
+                s_t = take(extra[i, SHIFT_SUMS], extra[i, SHIFT_SUMS + 1], extra[i, SHIFT_SUMS + DIM - 1], DIM)
+                u = add(u, shifting_velocity(surface, extra[i, NEAR_SURFACE] > 0.0, load(S.colour, i, DIM), s_t,
+                                             prm.shift_strength, prm.shift_cap))
+            if USE_DECLUMP:
+                s_d = take(extra[i, DECLUMP_SUMS], extra[i, DECLUMP_SUMS + 1], extra[i, DECLUMP_SUMS + DIM - 1], DIM)
+                u = add(u, declumping_velocity(s_d, prm.declump_strength, prm.shift_cap))
+            store(xsph, i, u)
+
+        return OnceParts(once_zero, once_begin, once_terms, once_add, once_finish)
+
+    momentum_once = once_parts(False)
+    continuity_once = once_parts(True)
+
+    GRADIENT = bool(features.velocity_gradient)
+
+    @jit
+    def moments_zero(i, S, prm, out):
+        clear_row(out[0], i)
+
+    @jit
+    def moments_once_begin(i, S, prm):
+        own = (load(S.v, i, DIM), S.m[i] / S.rho[i])
+        return own, (zeros(DIM), 0.0, zero_matrix(DIM), zero_matrix(DIM))
+
+    @jit
+    def moments_once_terms(a, b, d, r2, S, prm, own, acc):
+        """The sums of moments_parts for a, and b's share: g += V grad W, M -= V x (x) grad W
+        (div r its trace) over fluid and dummy walls, H += V (v_b - v_a) (x) grad_a W over fluid
+        (for b, x_ba and grad_b W both change sign, and so does v_ab)."""
+        v_a, vol_a = own
+        g, div_r, m_sum, h_sum = acc
+        k_b = S.kind[b]
+        if k_b == REPULSIVE_WALL:
+            return acc, acc
+        fw = wendland_dw_over_r(np.sqrt(r2), prm.h, prm.a_d)
+        f_a = geometric_volume(S.m[b], S.rho[b], k_b, prm.rho0) * fw
+        f_b = vol_a * fw
+        h_b = zero_matrix(DIM)
+        if GRADIENT:  # fluid b only, by its weight
+            v_ba = sub(load(S.v, b, DIM), v_a)
+            h_sum = outer2_axpy(h_sum, f_a if k_b == FLUID else 0.0, v_ba, d)
+            h_b = outer2_axpy(h_b, f_b, v_ba, d)
+        return ((axpy(g, f_a, d), div_r - f_a * r2, outer_axpy(m_sum, -f_a, d), h_sum),
+                (scale(-f_b, d), -f_b * r2, outer_axpy(zero_matrix(DIM), -f_b, d), h_b))
+
+    @jit
+    def moments_add(out, i, sums):
+        colour = out[0]
+        add_into(colour, i, sums[0])
+        colour[i, DIM] += sums[1]
+        for k in range(DIM * DIM):
+            colour[i, MATRIX + k] += sums[2][k]
+        if GRADIENT:
+            for k in range(DIM * DIM):
+                colour[i, GRAD_V + k] += sums[3][k]
+
+    @jit
+    def moments_finish(i, S, prm, out):
+        """B_i from M_i and div r_i (physics.correction), then grad v_i = H_i B_i; I for a wall."""
+        colour = out[0]
+        if S.kind[i] != FLUID:
+            b = identity(DIM)
+            for k in range(DIM * DIM):
+                colour[i, MATRIX + k] = b[k]
+            return
+        b = correction_matrix(load_matrix(colour, i, MATRIX, DIM), colour[i, DIM], DIM)
+        for k in range(DIM * DIM):
+            colour[i, MATRIX + k] = b[k]
+        if GRADIENT:
+            g = velocity_gradient(load_matrix(colour, i, GRAD_V, DIM), b)
+            for k in range(DIM * DIM):
+                colour[i, GRAD_V + k] = g[k]
+
+    moments_once = OnceParts(moments_zero, moments_once_begin, moments_once_terms, moments_add, moments_finish)
+
     # ---------------------------------------------------------------- continuum surface force
 
     @jit
@@ -482,7 +749,8 @@ def make_passes(features, cache=True):
     csf_acceleration = PassParts(has_normal, leave, csf_begin, csf_pair, csf_end)
 
     parts = dict(fluid_rates=fluid_rates, momentum_rates=momentum_rates, continuity_rates=continuity_rates,
-                 csf_acceleration=csf_acceleration)
+                 csf_acceleration=csf_acceleration, momentum_once=momentum_once, continuity_once=continuity_once,
+                 moments_once=moments_once)
     if features.velocity_gradient:  # replaces the shared pass of geometry_passes
         parts["volume_moments"] = moments_parts(DIM, jit, True)
     compiled = _compile(parts, DIM, PERIODIC, features.tag(), cache)

@@ -235,7 +235,7 @@ class Simulation:
         self.run_file = None
         self.energy_reference = None
         self.moving_energy_peak = 0.0
-        state.allocate_work(self.grid.n_cells, neighbour_capacity(4, case.dimension),
+        state.allocate_work(self.grid, neighbour_capacity(4, case.dimension),
                             self.features.velocity_gradient)
 
     @classmethod

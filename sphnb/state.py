@@ -10,7 +10,7 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from .grid import SIDE
+from .grid import SIDE, block_schedule
 from .loops import LISTS
 
 
@@ -58,6 +58,14 @@ class Work(NamedTuple):
     tmp_pid: np.ndarray
     colour: np.ndarray  # (N, colour_width): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments)
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
+    blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
+    colour_start: np.ndarray  # ... sorted by colour, colour c from row colour_start[c]
+    block_owner: np.ndarray  # (n_blocks,) scratch: the thread that runs each block
+
+    @property
+    def schedule(self):
+        """What an each-pair-once pass takes (sphnb.loops.pair_once_pass)."""
+        return self.blocks, self.colour_start, self.block_owner
 
 
 def neighbour_capacity(most_per_cell, dim):
@@ -106,9 +114,11 @@ class State:
     def dim(self):
         return self.particles.x.shape[1]
 
-    def allocate_work(self, n_cells, capacity, velocity_gradient=False):
-        """`velocity_gradient`: the colour buffer also holds grad v_i (colour_width)."""
+    def allocate_work(self, grid, capacity, velocity_gradient=False):
+        """Buffers for a run on `grid` (a grid.GridSpec); `velocity_gradient`: the colour buffer
+        also holds grad v_i (colour_width)."""
         n, dim = self.n, self.dim
+        blocks, colour_start = block_schedule(grid)
         self.work = Work(
             vh=np.zeros((n, dim)),
             rhoh=np.zeros(n),
@@ -117,13 +127,16 @@ class State:
             cell_of=np.zeros(n, np.int64),
             cell=np.zeros(n, np.int64),
             order=np.zeros(n, np.int64),
-            cell_start=np.zeros(n_cells + 2, np.int64),
+            cell_start=np.zeros(grid.n_cells + 2, np.int64),
             wide=np.zeros((n, 3 * dim + 3)),
             scratch=np.zeros(n),
             tmp_kind=np.zeros(n, np.int8),
             tmp_pid=np.zeros(n, np.int64),
             colour=np.zeros((n, colour_width(dim, velocity_gradient))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
+            blocks=blocks,
+            colour_start=colour_start,
+            block_owner=np.zeros(blocks.shape[0], np.int64),
         )
 
     def grow_neighbour_lists(self, capacity):

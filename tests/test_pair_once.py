@@ -1,0 +1,71 @@
+"""Each pair once equals each pair from both sides.
+
+Verlet's passes (sphnb.passes.once_parts, moments_once; shell sphnb.loops.pair_once_pass) add
+each pair's share to both particles; the gather passes they replaced (rates_parts,
+moments_parts; shell gather_pass) sum every particle's neighbours. On running states with
+random velocities, both give the same moments, accelerations, position corrections and
+density rates to round-off, for feature sets that between them switch on every pair term:
+the splash's (kernel correction, reconstructed Riemann solver, artificial viscosity, pairwise
+surface tension, XSPH, declumping, free-slip dummy walls), the capillary splash's (periodic,
+shifting, laminar viscosity, CSF) and repulsive walls with density diffusion and the plain
+Riemann solver.
+"""
+import numpy as np
+import pytest
+
+from sphnb.options import FLUID
+from sphnb.solver import Simulation
+
+from conftest import COARSE_SPLASH, case_from
+
+CASES = {
+    "splash": ("splash", COARSE_SPLASH),
+    "capillary": ("capillary_splash", ["lattice.spacing=0.0002"]),
+    "repulsive": ("hydrostatic", ["tank.wall=repulsive", "lattice.spacing=0.05", "physics.density_diffusion=0.1",
+                                  "physics.scheme=riemann", "physics.xsph=0.3", "physics.shepard_interval=0"]),
+}
+
+
+def messy_state(name, tmp_path):
+    config, overrides = CASES[name]
+    sim = Simulation.from_case(case_from(config, *overrides), out_dir=tmp_path / name)
+    s = sim.state
+    fluid = s.kind == FLUID
+    speed = 0.02 * sim.prm.c0
+    s.v[fluid] += np.random.default_rng(3).normal(0.0, speed, (np.count_nonzero(fluid), s.dim))
+    sim.initialise()
+    sim.advance(1e9, 3)
+    return sim
+
+
+def close(once, gather, what):
+    scale = np.abs(gather).max()
+    assert scale > 0.0, what
+    assert np.abs(once - gather).max() <= 1e-10 * scale, f"{what}: {np.abs(once - gather).max()} of {scale}"
+
+
+@pytest.mark.parametrize("name", list(CASES))
+def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
+    sim = messy_state(name, tmp_path)
+    it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
+    P, W = s.particles, s.work
+    passes = it.passes
+    fluid = P.kind == FLUID
+    S = it.fields(P, W)
+    sched = (W.blocks, W.colour_start, W.block_owner)
+    if sim.features.volume_moments:
+        passes.volume_moments(S, prm, g, (W.colour,), W.nbr)
+        gather = W.colour.copy()
+        passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched)
+        close(W.colour, gather, "volume moments")
+    n, dim = P.x.shape
+    acc, xsph, drho = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
+    passes.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr)
+    passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
+    once = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
+    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], W.wide), W.nbr, sched)
+    passes.continuity_once(S, prm, g, (once[2],), W.nbr, sched)
+    close(once[0][fluid], acc[fluid], "acceleration")
+    if sim.features.xsph or sim.features.shifting or sim.features.declumping:
+        close(once[1][fluid], xsph[fluid], "position correction")
+    close(once[2][fluid], drho[fluid], "density rate")
