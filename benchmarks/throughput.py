@@ -165,8 +165,9 @@ def phase_times(sim, repeat):
     P, W = s.particles, s.work
     passes = it.passes
     S = it.fields(P, W)
+    carried = (P.v, P.rho) if sim.features.verlet else (W.vh, W.rhoh)  # what the sort carries along
     out = {
-        "neighbour grid (bin, sort, reorder)": median_ms(lambda: it.sort_particles(P, W, g), repeat),
+        "neighbour grid (bin, sort, reorder)": median_ms(lambda: it.sort_particles(P, W, g, *carried), repeat),
         "equation of state": median_ms(lambda: it.equation_of_state(P, W, prm), repeat),
     }
     if sim.features.wall == WallModel.DUMMY:
@@ -177,7 +178,7 @@ def phase_times(sim, repeat):
         if f.volume_moments:
             out[MOMENTS] = median_ms(lambda: passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched), repeat)
         out[PAIR_PASSES[0]] = median_ms(
-            lambda: passes.momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.wide), W.nbr, sched), repeat)
+            lambda: passes.momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.sums), W.nbr, sched), repeat)
         out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, sched), repeat)
     else:
         if f.volume_moments:
@@ -186,7 +187,7 @@ def phase_times(sim, repeat):
     if f.csf:
         out["CSF curvature and force"] = median_ms(lambda: passes.csf_acceleration(S, prm, g, (P.acc,), W.nbr), repeat)
     if sim.features.shepard:
-        shep = median_ms(lambda: passes.shepard_density(S, prm, g, (W.scratch,), W.nbr), repeat)
+        shep = median_ms(lambda: passes.shepard_density(S, prm, g, (np.zeros(P.x.shape[0]),), W.nbr), repeat)
         out[f"Shepard (1 in {sim.case.physics.shepard_interval} steps, amortised)"] = shep / sim.case.physics.shepard_interval
     return out
 

@@ -55,8 +55,9 @@ def surface_energy(particles, work, prm, passes, g):
     """The surface term of the energy budget (module docstring); 0 without surface tension."""
     features = passes.features
     if features.pairwise:
-        passes.pair_potential(_fields(particles, work), prm, g, (work.scratch,), work.nbr)
-        return float(np.sum(work.scratch))
+        phi = np.zeros(particles.x.shape[0])
+        passes.pair_potential(_fields(particles, work), prm, g, (phi,), work.nbr)
+        return float(np.sum(phi))
     if features.csf:
         # csf_sigma already holds the free-surface factor: f sigma sum V |g|
         return prm.csf_sigma / CSF_FREE_SURFACE_FACTOR * surface_length(particles, work, prm, passes, g)

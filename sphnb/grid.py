@@ -245,35 +245,6 @@ def make_sorter(dim):
     return specialise(counting_sort, f"dim={dim}")
 
 
-@nb.njit(parallel=True, cache=True)
-def reorder_rows(order, floats, ints, wide_f, wide_i):
-    """Permute the rows of every array in the tuples `floats` (2-D float arrays) and `ints`
-    (1-D integer arrays) by `order`, through the scratch buffers `wide_f` (N, total float
-    columns) and `wide_i` (N, number of integer arrays): two parallel loops in all."""
-    n = order.shape[0]
-    for k in nb.prange(n):
-        o = order[k]
-        col = 0
-        for a in nb.literal_unroll(floats):
-            for c in range(a.shape[1]):
-                wide_f[k, col] = a[o, c]
-                col += 1
-        col = 0
-        for a in nb.literal_unroll(ints):
-            wide_i[k, col] = a[o]
-            col += 1
-    for k in nb.prange(n):
-        col = 0
-        for a in nb.literal_unroll(floats):
-            for c in range(a.shape[1]):
-                a[k, c] = wide_f[k, col]
-                col += 1
-        col = 0
-        for a in nb.literal_unroll(ints):
-            a[k] = wide_i[k, col]
-            col += 1
-
-
 # ------------------------------------------------------------------ the neighbour walk
 
 

@@ -122,17 +122,16 @@ def make_stepper(dim, periodic, cache=True):
         return Fields(P.x, P.v, P.rho, W.p, W.c, P.m, P.kind, W.cell, W.cell_start, W.colour)
 
     @par
-    def reorder(P, W):
-        """Permute every per-particle array the step carries into the sorted order, through
-        the gather buffer: two parallel loops in all."""
+    def reorder(P, W, V, R):
+        """Permute every per-particle array the step carries into the sorted order, through the
+        colour buffer (free until the next volume moments) and cell_of (free after the sort):
+        two parallel loops in all. V and R are the velocity and density that travel with the
+        particles: (v, rho) for Verlet, the half-step (vh, rhoh) for the predictor-corrector."""
         order = W.order  # one assignment per array (see equation_of_state)
-        wide = W.wide
-        tk = W.tmp_kind
-        tp = W.tmp_pid
+        wide = W.colour
+        tp = W.cell_of
         x = P.x
-        vh = W.vh
         acc = P.acc
-        rhoh = W.rhoh
         drho = P.drho
         m = P.m
         kind = P.kind
@@ -141,30 +140,31 @@ def make_stepper(dim, periodic, cache=True):
             o = order[k]
             for a in range(DIM):
                 wide[k, a] = x[o, a]
-                wide[k, DIM + a] = vh[o, a]
+                wide[k, DIM + a] = V[o, a]
                 wide[k, 2 * DIM + a] = acc[o, a]
-            wide[k, 3 * DIM] = rhoh[o]
+            wide[k, 3 * DIM] = R[o]
             wide[k, 3 * DIM + 1] = drho[o]
             wide[k, 3 * DIM + 2] = m[o]
-            tk[k] = kind[o]
+            wide[k, 3 * DIM + 3] = kind[o]
             tp[k] = pid[o]
         for k in nb.prange(order.shape[0]):
             for a in range(DIM):
                 x[k, a] = wide[k, a]
-                vh[k, a] = wide[k, DIM + a]
+                V[k, a] = wide[k, DIM + a]
                 acc[k, a] = wide[k, 2 * DIM + a]
-            rhoh[k] = wide[k, 3 * DIM]
+            R[k] = wide[k, 3 * DIM]
             drho[k] = wide[k, 3 * DIM + 1]
             m[k] = wide[k, 3 * DIM + 2]
-            kind[k] = tk[k]
+            kind[k] = np.int8(wide[k, 3 * DIM + 3])
             pid[k] = tp[k]
 
     @jit
-    def sort_particles(P, W, g):
-        """Bin into cells and reorder; returns (first row outside the grid or -1, fullest cell)."""
+    def sort_particles(P, W, g, V, R):
+        """Bin into cells and reorder (V, R: see reorder); returns (first row outside the grid or
+        -1, fullest cell)."""
         bad, most = counting_sort(P.x, P.kind, g, W.cell_of, W.cell_start, W.order, W.cell)
         if bad < 0:
-            reorder(P, W)
+            reorder(P, W, V, R)
         return bad, most
 
     @jit
@@ -196,7 +196,7 @@ def make_stepper(dim, periodic, cache=True):
     def kick_drift(P, W, prm, g, ctl, dt_v, dt_x, dt_rho):
         """v_h = v + dt_v a, x += dt_x (v_h + u), rho_h = rho + dt_rho drho (fluid only); with
         ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED.
-        Predictor-corrector: (dt/2, dt, dt/2); the first half of a Verlet step: (0, dt/2, dt/2)."""
+        The predictor-corrector's first half: (dt/2, dt, dt/2)."""
         x = P.x  # one assignment per array (see equation_of_state)
         v = P.v
         rho = P.rho
@@ -219,6 +219,28 @@ def make_stepper(dim, periodic, cache=True):
                 for a in range(DIM):
                     vh[i, a] = 0.0
                 rhoh[i] = rho[i]
+
+    @par
+    def drift_half(P, g, ctl, half):
+        """x += dt/2 (v + u), rho += dt/2 drho (fluid only): the first half of a Verlet step; with
+        ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED. Walls stay
+        at rest."""
+        x = P.x  # one assignment per array (see equation_of_state)
+        v = P.v
+        rho = P.rho
+        drho = P.drho
+        u = P.xsph
+        kind = P.kind
+        lengths = take(g.lx, g.ly, g.lz, DIM)
+        for i in nb.prange(x.shape[0]):
+            if kind[i] == FLUID:
+                drift_particle(x, add(load(v, i, DIM), load(u, i, DIM)), i, half, lengths)
+                rho[i] += half * drho[i]
+                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+                    kind[i] = REMOVED
+            else:
+                for a in range(DIM):
+                    v[i, a] = 0.0
 
     @par
     def kick(P, W, prm, dt_v, dt_rho):
@@ -336,7 +358,7 @@ def make_stepper(dim, periodic, cache=True):
             dst[i] = src[i]
 
     names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
-             "drift_particle", "kick_drift", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
+             "drift_particle", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
              "copy_into"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
@@ -366,6 +388,7 @@ def make_integrator(passes, cache=True):
     fields = stepper.fields
     sort_particles = stepper.sort_particles
     kick_drift = stepper.kick_drift
+    drift_half = stepper.drift_half
     kick = stepper.kick
     kick_velocity_drift = stepper.kick_velocity_drift
     verlet_close = stepper.verlet_close
@@ -395,7 +418,7 @@ def make_integrator(passes, cache=True):
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
         if VERLET:
-            momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.wide), nbr, (W.blocks, W.colour_start, W.block_owner))
+            momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.sums), nbr, (W.blocks, W.colour_start, W.block_owner))
         else:
             fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
@@ -418,8 +441,9 @@ def make_integrator(passes, cache=True):
     @jit
     def shepard_reset(P, W, prm, g, nbr):
         """Replace the fluid's density by its Shepard-corrected summation."""
-        shepard_density(fields(P, W), prm, g, (W.scratch,), nbr)
-        copy_into(P.rho, W.scratch)
+        rho = W.colour[:, 0]  # the colour buffer is free here (the moments come after)
+        shepard_density(fields(P, W), prm, g, (rho,), nbr)
+        copy_into(P.rho, rho)
 
     @jit
     def advance(P, W, prm, g, ctl, report, t_stop, max_steps):
@@ -456,17 +480,18 @@ def make_integrator(passes, cache=True):
             shepard_due = SHEPARD and ctl.shepard_interval > 0 and (step + 1) % ctl.shepard_interval == 0
             half = 0.5 * dt
             if VERLET:  # x_1/2 = x + dt/2 (v + u), rho_1/2 = rho + dt/2 drho
-                kick_drift(P, W, prm, g, ctl, 0.0, half, half)
+                drift_half(P, g, ctl, half)
+                bad, most = sort_particles(P, W, g, P.v, P.rho)
             else:  # v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho
                 kick_drift(P, W, prm, g, ctl, half, dt, half)
-            bad, most = sort_particles(P, W, g)
+                bad, most = sort_particles(P, W, g, W.vh, W.rhoh)
             if bad >= 0:
                 rec.bad = bad
                 status = FAIL_DOMAIN
                 break
             nbr = lists_for(nbr, most)
             if VERLET:
-                kick(P, W, prm, 0.0, 0.0)  # (v, rho_1/2) in cell order, with the pressure of rho_1/2
+                equation_of_state(P, W, prm)  # the pressure of rho_1/2
                 if shepard_due:
                     shepard_reset(P, W, prm, g, nbr)
                     equation_of_state(P, W, prm)
@@ -495,24 +520,16 @@ def make_integrator(passes, cache=True):
         """Sort a fresh or resumed state into cell order and give its fluid their pressure and
         sound speed; returns the first row outside the grid (or -1). report.capacity is set to
         the neighbour-list size the state needs."""
-        for i in range(P.x.shape[0]):
-            for a in range(DIM):
-                W.vh[i, a] = P.v[i, a]
-            W.rhoh[i] = P.rho[i]
-        bad, most = sort_particles(P, W, g)
+        bad, most = sort_particles(P, W, g, P.v, P.rho)
         if bad >= 0:
             return bad
-        for i in range(P.x.shape[0]):
-            for a in range(DIM):
-                P.v[i, a] = W.vh[i, a]
-            P.rho[i] = W.rhoh[i]
         equation_of_state(P, W, prm)
         report[0].capacity = lists_for(W.nbr, most).shape[2]
         return -1
 
     it = Stepper({"prepare": prepare, "momentum": momentum, "continuity": continuity, "evaluate": evaluate,
                   "shepard_reset": shepard_reset, "advance": advance, "initialise": initialise}, features.tag())
-    for name in ("equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "kick", "inspect",
+    for name in ("equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "drift_half", "kick", "inspect",
                  "lists_for", "copy_into"):
         setattr(it, name, getattr(stepper, name))
     it.passes = passes

@@ -70,7 +70,7 @@ class Fields(NamedTuple):
     kind: np.ndarray  # particle kinds (sphnb.options)
     cell: np.ndarray  # cell of each row
     cell_start: np.ndarray  # first row of each cell
-    colour: np.ndarray  # (N, colour_width): colour gradient g_i, div r_i, correction B_i [, grad v_i]
+    colour: np.ndarray  # (N, >= colour_width): colour gradient g_i, div r_i, correction B_i [, grad v_i]
 
 
 class OnceParts(NamedTuple):
@@ -472,9 +472,10 @@ def make_passes(features, cache=True):
 
     # ---------------------------------------------------------------- the same, each pair once
 
-    SHIFT_SUMS = 0  # columns of the extra sums (W.wide) of the momentum pass: s_t, s_d, near
-    DECLUMP_SUMS = DIM
-    NEAR_SURFACE = 2 * DIM
+    # columns of the momentum pass's extra sums (Work.sums, state.momentum_sums)
+    SHIFT_SUMS = 0  # the shifting gradient ...
+    NEAR_SURFACE = DIM  # ... a fluid neighbour at a free surface
+    DECLUMP_SUMS = DIM + 1 if USE_SHIFT else 0  # the declumping gradient
     MATRIX = DIM + 1  # first column of M_i, then B_i, in the colour buffer
 
     @jit
@@ -486,7 +487,7 @@ def make_passes(features, cache=True):
         """Verlet's two passes with each pair visited once (sphnb.loops.pair_once_pass): the pair
         terms of `rates_parts` for fluid a from neighbour b and, with the same p* and v* (both
         symmetric in the pair), b's share from a. DENSITY: the continuity pass (out = (drho,));
-        else the momentum pass (out = (drho, accel, xsph, sums), sums: W.wide). Continuity keeps
+        else the momentum pass (out = (drho, accel, xsph, sums), sums: Work.sums). Continuity keeps
         the limited solver, as in rates_parts."""
         RECONSTRUCT = SCHEME == Scheme.RIEMANN_RECONSTRUCTED and not DENSITY
 

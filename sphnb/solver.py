@@ -235,8 +235,7 @@ class Simulation:
         self.run_file = None
         self.energy_reference = None
         self.moving_energy_peak = 0.0
-        state.allocate_work(self.grid, neighbour_capacity(4, case.dimension),
-                            self.features.velocity_gradient)
+        state.allocate_work(self.grid, neighbour_capacity(4, case.dimension), self.features)
 
     @classmethod
     def from_case(cls, case, out_dir=None):

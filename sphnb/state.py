@@ -44,19 +44,17 @@ def colour_width(dim, velocity_gradient):
 class Work(NamedTuple):
     """Buffers reused by every step: nothing is allocated inside the time loop."""
 
-    vh: np.ndarray  # (N, dim) half-step velocity
-    rhoh: np.ndarray  # half-step density
+    vh: np.ndarray  # (N, dim) half-step velocity (predictor-corrector; no rows with Verlet)
+    rhoh: np.ndarray  # half-step density (predictor-corrector; no rows with Verlet)
     p: np.ndarray  # pressure
     c: np.ndarray  # sound speed
-    cell_of: np.ndarray  # cell of each row before the sort (then the sort's cursor)
-    cell: np.ndarray  # cell of each row after the sort
-    order: np.ndarray  # sorted row -> previous row
+    cell_of: np.ndarray  # cell of each row before the sort (the sort's cursor), then the reorder's id buffer
+    cell: np.ndarray  # int32 cell of each row after the sort
+    order: np.ndarray  # int32 sorted row -> previous row
     cell_start: np.ndarray  # first row of each cell, then of the parking bin of removed particles (n_cells + 2)
-    wide: np.ndarray  # (N, 3 dim + 3) the reorder's gather buffer
-    scratch: np.ndarray  # (N,) e.g. the Shepard densities before they replace rho
-    tmp_kind: np.ndarray
-    tmp_pid: np.ndarray
-    colour: np.ndarray  # (N, colour_width): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments)
+    colour: np.ndarray  # (N, colour_columns): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments); from the
+    # sort to the moments pass the reorder's gather buffer, and Shepard's densities
+    sums: np.ndarray  # (N, momentum_sums): the each-pair-once momentum pass's shifting and declumping sums
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
     blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
     colour_start: np.ndarray  # ... sorted by colour, colour c from row colour_start[c]
@@ -66,6 +64,18 @@ class Work(NamedTuple):
     def schedule(self):
         """What an each-pair-once pass takes (sphnb.loops.pair_once_pass)."""
         return self.blocks, self.colour_start, self.block_owner
+
+
+def colour_columns(dim, velocity_gradient):
+    """Columns of the colour buffer: the moments (colour_width), or the reorder's gather of
+    x, v, dv/dt, rho, drho/dt, m and kind (3 dim + 4), whichever is wider."""
+    return max(colour_width(dim, velocity_gradient), 3 * dim + 4)
+
+
+def momentum_sums(dim, shifting, declumping):
+    """Columns of Work.sums (passes.once_parts): the shifting gradient and the near-surface flag,
+    then the declumping gradient; at least one, so that the array always has a row shape."""
+    return max(1, (dim + 1 if shifting else 0) + (dim if declumping else 0))
 
 
 def neighbour_capacity(most_per_cell, dim):
@@ -114,25 +124,25 @@ class State:
     def dim(self):
         return self.particles.x.shape[1]
 
-    def allocate_work(self, grid, capacity, velocity_gradient=False):
-        """Buffers for a run on `grid` (a grid.GridSpec); `velocity_gradient`: the colour buffer
-        also holds grad v_i (colour_width)."""
+    def allocate_work(self, grid, capacity, features):
+        """Buffers for a run on `grid` (a grid.GridSpec) with the given feature set
+        (sphnb.features.Features): the colour buffer holds grad v_i where the scheme reads it,
+        the momentum sums are the ones switched on, the half-step state is kept only for the
+        predictor-corrector."""
         n, dim = self.n, self.dim
         blocks, colour_start = block_schedule(grid)
+        half_step = 0 if features.verlet else n
         self.work = Work(
-            vh=np.zeros((n, dim)),
-            rhoh=np.zeros(n),
+            vh=np.zeros((half_step, dim)),
+            rhoh=np.zeros(half_step),
             p=np.zeros(n),
             c=np.zeros(n),
             cell_of=np.zeros(n, np.int64),
-            cell=np.zeros(n, np.int64),
-            order=np.zeros(n, np.int64),
+            cell=np.zeros(n, np.int32),
+            order=np.zeros(n, np.int32),
             cell_start=np.zeros(grid.n_cells + 2, np.int64),
-            wide=np.zeros((n, 3 * dim + 3)),
-            scratch=np.zeros(n),
-            tmp_kind=np.zeros(n, np.int8),
-            tmp_pid=np.zeros(n, np.int64),
-            colour=np.zeros((n, colour_width(dim, velocity_gradient))),
+            colour=np.zeros((n, colour_columns(dim, features.velocity_gradient))),
+            sums=np.zeros((n, momentum_sums(dim, features.shifting, features.declumping))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
             blocks=blocks,
             colour_start=colour_start,

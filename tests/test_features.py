@@ -120,7 +120,8 @@ def _compiled_names(features):
 
     it = make_integrator(make_passes(features))
     own = {getattr(it, n).py_func.__qualname__ for n in ("evaluate", "advance", "initialise")}
-    own |= {getattr(it.passes, n).py_func.__qualname__ for n in ("fluid_rates", "momentum_rates", "continuity_rates")}
+    own |= {getattr(it.passes, n).py_func.__qualname__ for n in ("fluid_rates", "momentum_rates", "continuity_rates",
+                                                                  "momentum_once", "continuity_once", "moments_once")}
     walk = make_neighbour_walk(features.dim, tuple(features.periodic))
     geometry = {it.kick_drift.py_func.__qualname__, it.passes.wall_state.py_func.__qualname__,
                 walk.walk.py_func.__qualname__}
@@ -135,7 +136,7 @@ def test_every_specialisation_compiles_under_a_name_of_its_own():
     Nothing is compiled here: the names are fixed when the factories run."""
     base = features_for(case_from("splash", *COARSE_SPLASH))
     own, geometry = _compiled_names(base)
-    assert len(own) == 6 and len(geometry) == 3
+    assert len(own) == 9 and len(geometry) == 3
     for other in (base._replace(scheme=1), base._replace(declumping=False)):
         other_own, other_geometry = _compiled_names(other)
         assert not own & other_own and geometry == other_geometry

@@ -67,10 +67,10 @@ def test_a_particle_just_below_a_periodic_seam_stays_in_the_domain(tmp_path):
     s.v[0] = 0.0
     s.xsph[0] = 0.0
     s.acc[0] = 0.0
-    sim.integrator.kick_drift(s.particles, s.work, sim.prm, sim.grid_params, sim.ctl, 0.0, 0.0, 0.0)
+    sim.integrator.drift_half(s.particles, sim.grid_params, sim.ctl, 0.0)  # Verlet's drift
     length = sim.case.tank.width
     assert np.all((s.x >= 0.0) & (s.x < length))
-    bad, _ = sim.integrator.sort_particles(s.particles, s.work, sim.grid_params)
+    bad, _ = sim.integrator.sort_particles(s.particles, s.work, sim.grid_params, s.v, s.rho)
     assert bad == -1
 
 

@@ -63,7 +63,7 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     passes.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr)
     passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
     once = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
-    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], W.wide), W.nbr, sched)
+    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], W.sums), W.nbr, sched)
     passes.continuity_once(S, prm, g, (once[2],), W.nbr, sched)
     close(once[0][fluid], acc[fluid], "acceleration")
     if sim.features.xsph or sim.features.shifting or sim.features.declumping:
