@@ -2,6 +2,8 @@
 
     python benchmarks/throughput.py                      # configs/splash.toml, 1 and 2 threads
     python benchmarks/throughput.py --case configs/splash_square.toml --steps 500
+    python benchmarks/throughput.py --scaling            # 10 thousand to 1 million particles: cost per
+                                                         # particle-step, bytes per particle, peak RSS
     python benchmarks/throughput.py --suite              # three cases x three resolutions,
                                                          # cost exponent, features on and off
     python benchmarks/throughput.py --against aaf0e54    # whole steps of this tree against a
@@ -203,9 +205,10 @@ def neighbour_stats(sim):
     return float(np.mean(counts))
 
 
-def measure(case, threads_list, steps, warm, repeat, segments=1):
-    """Advance `case` to `warm` seconds, then time phases and `steps` whole steps per thread
-    count (the fastest of `segments` consecutive runs of `steps` steps)."""
+def measure(case, threads_list, steps, warm, repeat, segments=1, warm_steps=0):
+    """Advance `case` to `warm` seconds (then `warm_steps` steps more), then time phases and
+    `steps` whole steps per thread count (the fastest of `segments` consecutive runs of
+    `steps` steps)."""
     result = {"runs": []}
     with tempfile.TemporaryDirectory() as tmp:
         sim = Simulation.from_case(case, out_dir=Path(tmp) / "run")
@@ -216,6 +219,8 @@ def measure(case, threads_list, steps, warm, repeat, segments=1):
             status = sim.advance(warm, 100000)
             if status >= 10:
                 raise SystemExit(f"the warm-up run failed with status {status}")
+        if warm_steps and sim.advance(1e9, warm_steps) >= 10:
+            raise SystemExit("the warm-up steps failed")
         result["threading_layer"] = nb.threading_layer()
         result["n_particles"] = sim.state.n
         result["n_fluid"] = int(np.count_nonzero(sim.state.kind == 0))
@@ -265,9 +270,9 @@ FEATURES = [
 
 
 def feature_comparison(threads, repeat, rounds=3):
-    """Fused-pass time of the splash with terms switched off, timed in interleaved rounds
-    (the best call of each variant over all rounds), so a slow spell of the machine
-    does not land on one variant only."""
+    """Pair-loop time of the splash (the passes that compute the rates: phase_times,
+    pair_loop_ms) with terms switched off, timed in interleaved rounds (the best of each variant
+    over all rounds), so a slow spell of the machine does not land on one variant only."""
     sims = []
     tmp = tempfile.TemporaryDirectory()
     nb.set_num_threads(threads)
@@ -280,12 +285,60 @@ def feature_comparison(threads, repeat, rounds=3):
     best = {label: np.inf for label, _ in sims}
     for _ in range(rounds):
         for label, sim in sims:
-            P, W = sim.state.particles, sim.state.work
-            S = sim.integrator.fields(P, W)
-            best[label] = min(best[label], median_ms(
-                lambda: sim.passes.fluid_rates(S, sim.prm, sim.grid_params, (P.drho, P.acc, P.xsph), W.nbr), repeat))
+            best[label] = min(best[label], pair_loop_ms(phase_times(sim, repeat)))
     tmp.cleanup()
     return [{"label": label, "threads": threads, "pair_loop_ms": best[label]} for label, _ in sims]
+
+
+# particle counts from 10 thousand to 1 million: the square-lattice splash (a 2 m tank, 1 m pool
+# and the paper's droplet) at spacings from 14 mm to 1.4 mm, the same h/dx, so the same
+# neighbours per particle; every size starts from the lattice and is timed after SCALING_WARM steps
+SCALING_SPACINGS = (0.014, 0.0078, 0.0044, 0.0025, 0.0014)
+SCALING_WARM = 20
+
+
+def scaling(a):
+    """Cost per particle-step and memory against size, one fresh process per size (so that the
+    peak RSS is that size's own), at every thread count."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for dx in SCALING_SPACINGS:
+            out = Path(tmp) / f"{dx}.json"
+            n_estimate = 1.07e6 * (0.0014 / dx) ** 2  # 1.07 million particles at 1.4 mm
+            steps = max(10, min(a.steps, int(4e6 / n_estimate)))  # a few seconds per size
+            cmd = [sys.executable, __file__, "--case", str(ROOT / "configs/splash_square.toml"), "--set",
+                   f"lattice.spacing={dx}", "--warm", "0", "--warm-steps", str(SCALING_WARM), "--steps", str(steps),
+                   "--threads", a.threads, "--repeat", "5", "--no-compile", "--json", str(out)]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            r = json.loads(out.read_text())
+            for run in r["runs"]:
+                rows.append({"spacing": dx, "n_particles": r["n_particles"], "n_fluid": r["n_fluid"],
+                             "neighbours": r["neighbours_per_fluid_particle"], "threads": run["threads"],
+                             "steps": run["steps"], "ms_per_step": run["ms_per_step"],
+                             "ns_per_particle_step": run["ns_per_particle_step"],
+                             "bytes_per_particle": r["memory"]["state_and_buffers_bytes_per_particle"],
+                             "peak_rss_mib": r["memory"]["peak_rss_mib"]})
+            print(f"  measured dx = {dx}: {r['n_particles']} particles", file=sys.stderr)
+    print(f"square-lattice splash from the lattice, {SCALING_WARM} steps of warm-up; {os.cpu_count()} CPUs")
+    print()
+    print("| spacing (mm) | particles | neighbours | threads | steps | ms per step | ns per particle-step | vs smallest |"
+          " bytes per particle | peak RSS (MiB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    spread = {}
+    for r in rows:
+        base = next(b for b in rows if b["threads"] == r["threads"])["ns_per_particle_step"]
+        print(f"| {1e3 * r['spacing']:.1f} | {r['n_particles']} | {r['neighbours']:.1f} | {r['threads']} | {r['steps']} |"
+              f" {r['ms_per_step']:.2f} | {r['ns_per_particle_step']:.0f} | {r['ns_per_particle_step'] / base:.2f} |"
+              f" {r['bytes_per_particle']:.0f} | {r['peak_rss_mib']:.0f} |")
+    for th in sorted({r["threads"] for r in rows}):
+        ns = [r["ns_per_particle_step"] for r in rows if r["threads"] == th]
+        spread[th] = max(ns) / min(ns) - 1.0
+        print(f"\n{th} thread(s): cost per particle-step spread over the sizes {100 * spread[th]:.0f} % "
+              f"(max / min - 1)", end="")
+    print()
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps({"rows": rows, "spread": spread, "cpus": os.cpu_count()}, indent=2))
+    print(f"JSON: {a.json}")
 
 
 def cost_exponent(rows):
@@ -334,7 +387,7 @@ def run_suite(a):
         print(f"| {k} | {v['exponent']:.3f} | {100 * v['cost_spread']:.0f} % |")
     print()
     base = out["features"][0]
-    print(f"| splash (dx = 0.02), {base['threads']} threads | fused pair loop (ms) | vs all terms |")
+    print(f"| splash (dx = 0.02), {base['threads']} threads | pair loop (ms) | vs all terms |")
     print("|---|---|---|")
     for f in out["features"]:
         print(f"| {f['label']} | {f['pair_loop_ms']:.3f} | {f['pair_loop_ms'] / base['pair_loop_ms']:.2f} |")
@@ -347,6 +400,10 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
     ap.add_argument("--suite", action="store_true", help="the case x resolution suite and the feature comparison")
+    ap.add_argument("--scaling", action="store_true",
+                    help="cost per particle-step and memory from 10 thousand to 1 million particles")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case-file override")
+    ap.add_argument("--warm-steps", type=int, default=0, help="steps more after --warm, before timing")
     ap.add_argument("--steps", type=int, default=300, help="steps timed per thread count")
     ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
     ap.add_argument("--threads", default="1,2")
@@ -357,17 +414,20 @@ def main():
     ap.add_argument("--json", default=None, help="default benchmarks/results/throughput.json (suite.json with --suite)")
     a = ap.parse_args()
     if a.json is None:
-        a.json = str(ROOT / "benchmarks/results" / ("suite.json" if a.suite else
+        a.json = str(ROOT / "benchmarks/results" / ("suite.json" if a.suite else "scaling.json" if a.scaling else
                                                      "against.json" if a.against else "throughput.json"))
     if a.against:
         return compare_against(a)
     if a.suite:
         return run_suite(a)
+    if a.scaling:
+        return scaling(a)
 
-    case = load_case(a.case)
+    case = load_case(a.case, overrides=a.set)
     result = {"case": a.case, "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),
               "numba": nb.__version__, "numpy": np.__version__}
-    result.update(measure(case, [int(t) for t in a.threads.split(",")], a.steps, a.warm, a.repeat))
+    result.update(measure(case, [int(t) for t in a.threads.split(",")], a.steps, a.warm, a.repeat,
+                          warm_steps=a.warm_steps))
     if not a.no_compile:
         with tempfile.TemporaryDirectory() as cache:
             result["startup_cold_s"] = startup_seconds(a.case, cache)

@@ -1,5 +1,6 @@
 """The linked-cell grid finds exactly the brute-force neighbour pairs."""
 import numpy as np
+import pytest
 from hypothesis import given, settings, strategies as st
 
 from sphnb.grid import (
@@ -99,3 +100,22 @@ def test_block_schedule_covers_the_grid_in_blocks_of_at_least_the_reach():
             real = covered[REACH:-REACH, REACH:-REACH]
             assert real.min() == real.max() == 1 and covered.sum() == real.size
             assert colour_start[0] == 0 and colour_start[-1] == len(blocks) and np.all(np.diff(colour_start) > 0)
+
+
+@pytest.mark.parametrize("periodic", [(False, False, False), (True, False, True)])
+def test_forward_walk_in_3d_lists_each_pair_once_and_colours_never_meet(periodic):
+    rng = np.random.default_rng(1)
+    lower, upper = np.zeros(3), np.array([0.9, 0.7, 0.8])
+    x = rng.uniform(lower, upper, (600, 3))
+    spec = make_grid_spec(lower, upper, 0.12, periodic=periodic)
+    found = forward_grid_pairs(x, spec, 0.12)
+    listed = [(min(i, j), max(i, j)) for _, _, i, j in found]
+    lengths = tuple(float(u) if p else None for u, p in zip(upper, periodic))
+    assert len(listed) == len(set(listed))
+    assert set(listed) == brute_force_pairs(x, 0.12, lengths if any(periodic) else None)
+    touched = {}
+    for colour, block, i, j in found:
+        touched.setdefault((colour, block), set()).update((i, j))
+    for colour in {c for c, _ in touched}:
+        sets = [ps for (c, _), ps in touched.items() if c == colour]
+        assert sum(map(len, sets)) == len(set().union(*sets))

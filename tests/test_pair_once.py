@@ -24,6 +24,9 @@ CASES = {
     "repulsive": ("hydrostatic", ["tank.wall=repulsive", "lattice.spacing=0.05", "physics.density_diffusion=0.1",
                                   "physics.scheme=riemann", "physics.xsph=0.3", "physics.shepard_interval=0"]),
 }
+# each case compiles the gather passes of its feature set only for this comparison (about 15 s
+# on a cold cache): the fast suite checks the splash's, `pytest -m slow` the other two
+SLOW = {"capillary", "repulsive"}
 
 
 def messy_state(name, tmp_path):
@@ -44,7 +47,7 @@ def close(once, gather, what):
     assert np.abs(once - gather).max() <= 1e-10 * scale, f"{what}: {np.abs(once - gather).max()} of {scale}"
 
 
-@pytest.mark.parametrize("name", list(CASES))
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CASES])
 def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     sim = messy_state(name, tmp_path)
     it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
