@@ -83,11 +83,15 @@ def main():
     ap.add_argument("--warm", type=float, default=0.45)
     ap.add_argument("--steps", type=int, default=400)
     ap.add_argument("--repeat", type=int, default=3, help="runs per variant and load; the median is reported")
-    ap.add_argument("--variants", default="", help="comma-separated subset of the variant names' first words")
+    ap.add_argument("--variants", default="", help="only the variants whose names contain one of these "
+                                                   "'|'-separated texts, e.g. 'SPINCOUNT=3000|workqueue'")
     ap.add_argument("--json", default=str(ROOT / "benchmarks/results/threading_layers.json"))
     a = ap.parse_args()
     rows = []
+    wanted = [w for w in a.variants.split("|") if w]
     for name, env in VARIANTS.items():
+        if wanted and not any(w in name for w in wanted):
+            continue
         idle, busy = [], []
         for _ in range(a.repeat):  # interleaved, so a slow spell of the machine hits both
             layer, ms = measure(a.case, a.warm, a.steps, env, contended=False)
