@@ -192,6 +192,14 @@ def make_stepper(dim, periodic, cache=True):
             if PERIODIC[a]:
                 x[i, a] = wrap_into_period(x[i, a], lengths[a])
 
+    @jit
+    def drift_fluid(x, kind, i, velocity, dt_x, lengths, g, ctl):
+        """x_i += dt_x velocity (wrapped into the period); with ctl.remove_outflow a fluid particle
+        that has left the domain becomes REMOVED."""
+        drift_particle(x, velocity, i, dt_x, lengths)
+        if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+            kind[i] = REMOVED
+
     @par
     def kick_drift(P, W, prm, g, ctl, dt_v, dt_x, dt_rho):
         """v_h = v + dt_v a, x += dt_x (v_h + u), rho_h = rho + dt_rho drho (fluid only); with
@@ -211,10 +219,8 @@ def make_stepper(dim, periodic, cache=True):
             if kind[i] == FLUID:
                 for a in range(DIM):
                     vh[i, a] = v[i, a] + dt_v * acc[i, a]
-                drift_particle(x, add(load(vh, i, DIM), load(u, i, DIM)), i, dt_x, lengths)
                 rhoh[i] = rho[i] + dt_rho * drho[i]
-                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
-                    kind[i] = REMOVED
+                drift_fluid(x, kind, i, add(load(vh, i, DIM), load(u, i, DIM)), dt_x, lengths, g, ctl)
             else:
                 for a in range(DIM):
                     vh[i, a] = 0.0
@@ -234,10 +240,8 @@ def make_stepper(dim, periodic, cache=True):
         lengths = take(g.lx, g.ly, g.lz, DIM)
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
-                drift_particle(x, add(load(v, i, DIM), load(u, i, DIM)), i, half, lengths)
                 rho[i] += half * drho[i]
-                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
-                    kind[i] = REMOVED
+                drift_fluid(x, kind, i, add(load(v, i, DIM), load(u, i, DIM)), half, lengths, g, ctl)
             else:
                 for a in range(DIM):
                     v[i, a] = 0.0
@@ -358,7 +362,7 @@ def make_stepper(dim, periodic, cache=True):
             dst[i] = src[i]
 
     names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
-             "drift_particle", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
+             "drift_particle", "drift_fluid", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
              "copy_into"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
