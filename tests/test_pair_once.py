@@ -41,9 +41,9 @@ def messy_state(name, tmp_path):
     return sim
 
 
-def close(once, gather, what):
+def close(once, gather, what, nonzero=True):
     scale = np.abs(gather).max()
-    assert scale > 0.0, what
+    assert scale > 0.0 or not nonzero, f"{what}: all zero"
     assert np.abs(once - gather).max() <= 1e-10 * scale, f"{what}: {np.abs(once - gather).max()} of {scale}"
 
 
@@ -69,6 +69,6 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     passes.momentum_once(S, prm, g, (once[2], once[0], once[1], W.sums), W.nbr, sched)
     passes.continuity_once(S, prm, g, (once[2],), W.nbr, sched)
     close(once[0][fluid], acc[fluid], "acceleration")
-    if sim.features.xsph or sim.features.shifting or sim.features.declumping:
-        close(once[1][fluid], xsph[fluid], "position correction")
+    if sim.features.xsph or sim.features.shifting or sim.features.declumping:  # declumping alone may find no pair
+        close(once[1][fluid], xsph[fluid], "position correction", nonzero=sim.features.xsph or sim.features.shifting)
     close(once[2][fluid], drho[fluid], "density rate")
