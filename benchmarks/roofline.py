@@ -6,7 +6,8 @@ we could write for the same physics on this machine.
                                   [--steps 5] [--sums64]
 
 The default step (Verlet, riemann-reconstructed, kernel correction, artificial viscosity, XSPH,
-pairwise surface tension, declumping, free-slip dummy walls) runs three pair passes, each visiting
+pairwise surface tension, declumping, free-slip dummy walls) runs three pair passes: the first two
+as gather passes (every particle sums its neighbours, sphnb.loops.gather_pass), the third visiting
 every pair once over sphnb's colour-blocked cells (sphnb.loops.pair_once_pass):
 
   1 moments     g_i, M_i (div r_i its trace) -> B_i; H_i -> grad v_i = H_i B_i
@@ -665,15 +666,14 @@ def sphnb_fields(sim):
 
 
 def sphnb_pass(sim, name):
-    """One of sphnb's each-pair-once passes on its current state, called as the integrator calls it."""
+    """One of the three pair passes of sphnb's step on its current state, called as the integrator calls it."""
     it, P, W = sim.integrator, sim.state.particles, sim.state.work
     S, args = it.fields(P, W), (sim.prm, sim.grid_params)
     sched = (W.blocks, W.colour_start, W.block_owner)
-    if name == "moments":
-        it.passes.moments_once(S, *args, (W.colour,), W.nbr, sched)
+    if name == "moments":  # the passes the time loop runs (integrate.make_integrator)
+        it.passes.volume_moments(S, *args, (W.colour,), W.nbr)
     elif name == "momentum":
-        sums = W.sums if hasattr(W, "sums") else W.wide  # the shifting and declumping sums (older trees: wide)
-        it.passes.momentum_once(S, *args, (P.drho, P.acc, P.xsph, sums), W.nbr, sched)
+        it.passes.momentum_rates(S, *args, (P.drho, P.acc, P.xsph), W.nbr)
     else:
         it.passes.continuity_once(S, *args, (P.drho,), W.nbr, sched)
 

@@ -4,6 +4,7 @@
     python benchmarks/throughput.py --case configs/splash_square.toml --steps 500
     python benchmarks/throughput.py --scaling            # 10 thousand to 1 million particles: cost per
                                                          # particle-step, bytes per particle, peak RSS
+    python benchmarks/throughput.py --gather-against-once  # each Verlet pair pass in both forms
     python benchmarks/throughput.py --suite              # three cases x three resolutions,
                                                          # cost exponent, features on and off
     python benchmarks/throughput.py --against aaf0e54    # whole steps of this tree against a
@@ -35,6 +36,7 @@ sys.path.insert(0, str(ROOT))
 from sphnb.case import load_case  # noqa: E402
 from sphnb.options import WallModel  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
+from sphnb.state import momentum_sums  # noqa: E402
 
 STARTUP_SNIPPET = """
 import time, sys
@@ -175,16 +177,14 @@ def phase_times(sim, repeat):
     if sim.features.wall == WallModel.DUMMY:
         out["dummy wall pressure"] = median_ms(lambda: passes.wall_state(S, prm, g, (W.p, P.rho, W.c), W.nbr), repeat)
     f = sim.features
-    sched = (W.blocks, W.colour_start, W.block_owner)
-    if f.verlet:  # the default integrator's passes, each pair once (integrate.make_integrator)
-        if f.volume_moments:
-            out[MOMENTS] = median_ms(lambda: passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched), repeat)
-        out[PAIR_PASSES[0]] = median_ms(
-            lambda: passes.momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.sums), W.nbr, sched), repeat)
-        out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, sched), repeat)
+    if f.volume_moments:
+        out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
+    if f.verlet:  # the default integrator's passes (integrate.make_integrator): continuity each pair once
+        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
+                                        repeat)
+        out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, W.schedule),
+                                        repeat)
     else:
-        if f.volume_moments:
-            out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
         out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
     if f.csf:
         out["CSF curvature and force"] = median_ms(lambda: passes.csf_acceleration(S, prm, g, (P.acc,), W.nbr), repeat)
@@ -341,6 +341,61 @@ def scaling(a):
     print(f"JSON: {a.json}")
 
 
+def gather_against_once(a):
+    """Each of Verlet's pair passes in its two forms, the gather pass (every particle sums its
+    neighbours) and the each-pair-once pass, on the running case: best of interleaved calls at
+    every thread count. Run it twice after a change: the first run compiles the gather passes
+    (the integrator does not use them), and code compiled in the timing process can run slower
+    than the same code loaded from the cache."""
+    threads = [int(t) for t in a.threads.split(",")]
+    with tempfile.TemporaryDirectory() as tmp:
+        sim = Simulation.from_case(load_case(a.case, overrides=a.set), out_dir=Path(tmp) / "run")
+        sim.initialise()
+        while sim.state.t < a.warm - 1e-12:
+            if sim.advance(a.warm, 100000) >= 10:
+                raise SystemExit("the warm-up run failed")
+        it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
+        P, W, ps = s.particles, s.work, it.passes
+        S = it.fields(P, W)
+        it.prepare(P, W, prm, g, W.nbr)
+        n, dim = P.x.shape
+        drho, acc, xsph, colour = np.zeros(n), np.zeros((n, dim)), np.zeros((n, dim)), W.colour.copy()
+        sums = momentum_sums(n, dim, sim.features)
+        calls = {
+            ("volume moments", "gather"): lambda: ps.volume_moments(S, prm, g, (colour,), W.nbr),
+            ("volume moments", "once"): lambda: ps.moments_once(S, prm, g, (colour,), W.nbr, W.schedule),
+            ("momentum", "gather"): lambda: ps.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr),
+            ("momentum", "once"): lambda: ps.momentum_once(S, prm, g, (drho, acc, xsph, sums), W.nbr, W.schedule),
+            ("continuity", "gather"): lambda: ps.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr),
+            ("continuity", "once"): lambda: ps.continuity_once(S, prm, g, (drho,), W.nbr, W.schedule),
+        }
+        best = {}
+        for th in threads:
+            nb.set_num_threads(th)
+            for f in calls.values():
+                f()
+            for _ in range(a.rounds):
+                for key, f in calls.items():
+                    best[key + (th,)] = min(best.get(key + (th,), np.inf), median_ms(f, 5))
+    names = ("volume moments", "momentum", "continuity")
+    print(f"case {a.case} at t = {a.warm} s: {n} particles; best of {a.rounds} interleaved rounds (ms per call)")
+    print()
+    print("| pass | " + " | ".join(f"gather, {th} thread(s) | once, {th} thread(s) | once / gather" for th in threads) + " |")
+    print("|---|" + "---|---|---|" * len(threads))
+    for name in names + ("all three",):
+        cells = []
+        for th in threads:
+            gt = sum(best[(k, "gather", th)] for k in names) if name == "all three" else best[(name, "gather", th)]
+            ot = sum(best[(k, "once", th)] for k in names) if name == "all three" else best[(name, "once", th)]
+            cells += [f"{gt:.2f}", f"{ot:.2f}", f"{ot / gt:.2f}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps({"case": a.case, "warm": a.warm, "n_particles": n,
+                                        "ms": [{"pass": k[0], "form": k[1], "threads": k[2], "ms": v}
+                                               for k, v in best.items()]}, indent=2))
+    print(f"JSON: {a.json}")
+
+
 def cost_exponent(rows):
     """Slope of log(ms per step) against log(particles)."""
     n = np.log([r["n_particles"] for r in rows])
@@ -402,6 +457,8 @@ def main():
     ap.add_argument("--suite", action="store_true", help="the case x resolution suite and the feature comparison")
     ap.add_argument("--scaling", action="store_true",
                     help="cost per particle-step and memory from 10 thousand to 1 million particles")
+    ap.add_argument("--gather-against-once", action="store_true",
+                    help="each pair pass of the Verlet step as a gather pass and as an each-pair-once pass")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case-file override")
     ap.add_argument("--warm-steps", type=int, default=0, help="steps more after --warm, before timing")
     ap.add_argument("--steps", type=int, default=300, help="steps timed per thread count")
@@ -409,12 +466,13 @@ def main():
     ap.add_argument("--threads", default="1,2")
     ap.add_argument("--repeat", type=int, default=30)
     ap.add_argument("--against", metavar="REF", help="time whole steps against git revision REF, interleaved")
-    ap.add_argument("--rounds", type=int, default=12, help="alternating segments per tree with --against")
+    ap.add_argument("--rounds", type=int, default=12, help="alternating segments per tree with --against; interleaved rounds with --gather-against-once")
     ap.add_argument("--no-compile", action="store_true", help="skip the cold/cached start-up measurement")
     ap.add_argument("--json", default=None, help="default benchmarks/results/throughput.json (suite.json with --suite)")
     a = ap.parse_args()
     if a.json is None:
         a.json = str(ROOT / "benchmarks/results" / ("suite.json" if a.suite else "scaling.json" if a.scaling else
+                                                     "gather_against_once.json" if a.gather_against_once else
                                                      "against.json" if a.against else "throughput.json"))
     if a.against:
         return compare_against(a)
@@ -422,6 +480,8 @@ def main():
         return run_suite(a)
     if a.scaling:
         return scaling(a)
+    if a.gather_against_once:
+        return gather_against_once(a)
 
     case = load_case(a.case, overrides=a.set)
     result = {"case": a.case, "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),

@@ -382,11 +382,12 @@ def make_integrator(passes, cache=True):
     shepard_density = passes.shepard_density
     volume_moments = passes.volume_moments
     csf_acceleration = passes.csf_acceleration
-    # Verlet's passes visit each pair once (sphnb.loops.pair_once_pass); the predictor-corrector
-    # keeps the gather loops, whose fused pass computes both halves in one sweep
-    momentum_once = passes.momentum_once
+    momentum_rates = passes.momentum_rates
+    # Verlet's continuity pass visits each pair once (sphnb.loops.pair_once_pass): 0.75 to 0.80 of
+    # the gather pass's time on the splash at 1 and 2 threads. Its moments and momentum passes stay
+    # gather passes: in the each-pair-once form they were 0.97 and 1.02 of that on one thread and
+    # 1.06 and 1.09 on two (docs/performance.md, "Each pair once")
     continuity_once = passes.continuity_once
-    moments_once = passes.moments_once
     stepper = make_stepper(DIM, tuple(features.periodic), cache)
     equation_of_state = stepper.equation_of_state
     fields = stepper.fields
@@ -411,10 +412,7 @@ def make_integrator(passes, cache=True):
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
         if MOMENTS:
-            if VERLET:
-                moments_once(S, prm, g, (W.colour,), nbr, (W.blocks, W.colour_start, W.block_owner))
-            else:
-                volume_moments(S, prm, g, (W.colour,), nbr)
+            volume_moments(S, prm, g, (W.colour,), nbr)
 
     @jit
     def momentum(P, W, prm, g, nbr):
@@ -422,7 +420,7 @@ def make_integrator(passes, cache=True):
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
         if VERLET:
-            momentum_once(S, prm, g, (P.drho, P.acc, P.xsph, W.sums), nbr, (W.blocks, W.colour_start, W.block_owner))
+            momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         else:
             fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:

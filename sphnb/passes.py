@@ -472,7 +472,7 @@ def make_passes(features, cache=True):
 
     # ---------------------------------------------------------------- the same, each pair once
 
-    # columns of the momentum pass's extra sums (Work.sums, state.momentum_sums)
+    # columns of the momentum pass's extra sums (state.momentum_sums)
     SHIFT_SUMS = 0  # the shifting gradient ...
     NEAR_SURFACE = DIM  # ... a fluid neighbour at a free surface
     DECLUMP_SUMS = DIM + 1 if USE_SHIFT else 0  # the declumping gradient
@@ -487,7 +487,7 @@ def make_passes(features, cache=True):
         """Verlet's two passes with each pair visited once (sphnb.loops.pair_once_pass): the pair
         terms of `rates_parts` for fluid a from neighbour b and, with the same p* and v* (both
         symmetric in the pair), b's share from a. DENSITY: the continuity pass (out = (drho,));
-        else the momentum pass (out = (drho, accel, xsph, sums), sums: Work.sums). Continuity keeps
+        else the momentum pass (out = (drho, accel, xsph, sums), sums: state.momentum_sums). Continuity keeps
         the limited solver, as in rates_parts."""
         RECONSTRUCT = SCHEME == Scheme.RIEMANN_RECONSTRUCTED and not DENSITY
 

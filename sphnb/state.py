@@ -54,7 +54,6 @@ class Work(NamedTuple):
     cell_start: np.ndarray  # first row of each cell, then of the parking bin of removed particles (n_cells + 2)
     colour: np.ndarray  # (N, colour_columns): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments); from the
     # sort to the moments pass the reorder's gather buffer, and Shepard's densities
-    sums: np.ndarray  # (N, momentum_sums): the each-pair-once momentum pass's shifting and declumping sums
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
     blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
     colour_start: np.ndarray  # ... sorted by colour, colour c from row colour_start[c]
@@ -72,10 +71,12 @@ def colour_columns(dim, velocity_gradient):
     return max(colour_width(dim, velocity_gradient), 3 * dim + 4)
 
 
-def momentum_sums(dim, shifting, declumping):
-    """Columns of Work.sums (passes.once_parts): the shifting gradient and the near-surface flag,
-    then the declumping gradient; at least one, so that the array always has a row shape."""
-    return max(1, (dim + 1 if shifting else 0) + (dim if declumping else 0))
+def momentum_sums(n, dim, features):
+    """The extra sums buffer of the each-pair-once momentum pass (passes.once_parts; the time loop
+    runs the gather form): the shifting gradient and the near-surface flag, then the declumping
+    gradient, at least one column."""
+    columns = (dim + 1 if features.shifting else 0) + (dim if features.declumping else 0)
+    return np.zeros((n, max(1, columns)))
 
 
 def neighbour_capacity(most_per_cell, dim):
@@ -127,8 +128,7 @@ class State:
     def allocate_work(self, grid, capacity, features):
         """Buffers for a run on `grid` (a grid.GridSpec) with the given feature set
         (sphnb.features.Features): the colour buffer holds grad v_i where the scheme reads it,
-        the momentum sums are the ones switched on, the half-step state is kept only for the
-        predictor-corrector."""
+        the half-step state is kept only for the predictor-corrector."""
         n, dim = self.n, self.dim
         blocks, colour_start = block_schedule(grid)
         half_step = 0 if features.verlet else n
@@ -142,7 +142,6 @@ class State:
             order=np.zeros(n, np.int32),
             cell_start=np.zeros(grid.n_cells + 2, np.int64),
             colour=np.zeros((n, colour_columns(dim, features.velocity_gradient))),
-            sums=np.zeros((n, momentum_sums(dim, features.shifting, features.declumping))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
             blocks=blocks,
             colour_start=colour_start,

@@ -1,8 +1,8 @@
 """Each pair once equals each pair from both sides.
 
-Verlet's passes (sphnb.passes.once_parts, moments_once; shell sphnb.loops.pair_once_pass) add
-each pair's share to both particles; the gather passes they replaced (rates_parts,
-moments_parts; shell gather_pass) sum every particle's neighbours. On running states with
+The each-pair-once passes (sphnb.passes.once_parts, moments_once; shell sphnb.loops.pair_once_pass;
+Verlet runs the continuity one) add each pair's share to both particles; the gather passes
+(rates_parts, moments_parts; shell gather_pass) sum every particle's neighbours. On running states with
 random velocities, both give the same moments, accelerations, position corrections and
 density rates to round-off, for feature sets that between them switch on every pair term:
 the splash's (kernel correction, reconstructed Riemann solver, artificial viscosity, pairwise
@@ -15,6 +15,7 @@ import pytest
 
 from sphnb.options import FLUID
 from sphnb.solver import Simulation
+from sphnb.state import momentum_sums
 
 from conftest import COARSE_SPLASH, case_from
 
@@ -66,7 +67,7 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     passes.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr)
     passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
     once = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
-    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], W.sums), W.nbr, sched)
+    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], momentum_sums(n, dim, sim.features)), W.nbr, sched)
     passes.continuity_once(S, prm, g, (once[2],), W.nbr, sched)
     close(once[0][fluid], acc[fluid], "acceleration")
     if sim.features.xsph or sim.features.shifting or sim.features.declumping:  # declumping alone may find no pair
