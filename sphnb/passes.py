@@ -11,6 +11,10 @@ a `PassParts`, handed to the CPU shell `gather_pass`; none walks neighbours itse
                      the shifting sums (docs/method.md, "Balance equations")
     momentum_rates   its momentum half (with XSPH and shifting), and
     continuity_rates its continuity half: the two passes of the Verlet integrator
+    momentum_once, continuity_once, moments_once
+                     the same three with each pair visited once (`OnceParts`, shell
+                     sphnb.loops.pair_once_pass); Verlet runs continuity_once, the gather
+                     form of the other two (docs/performance.md, "Each pair once")
     wall_state       pressure, density and sound speed of the dummy wall particles
     shepard_density  Shepard-corrected density summation
     volume_moments   colour gradient g_i, position divergence div r_i (CSF normals, the
