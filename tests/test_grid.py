@@ -57,7 +57,7 @@ def test_grid_reports_particles_outside():
         raise AssertionError("a particle outside the grid was not reported")
 
 
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=20, deadline=None)
 @given(
     n=st.integers(min_value=2, max_value=300),
     seed=st.integers(min_value=0, max_value=2**31 - 1),

@@ -15,7 +15,7 @@ import pytest
 
 from sphnb.options import FLUID
 from sphnb.solver import Simulation
-from sphnb.state import momentum_sums
+from sphnb.state import colour_width, momentum_sums
 
 from conftest import COARSE_SPLASH, case_from
 
@@ -25,8 +25,9 @@ CASES = {
     "repulsive": ("hydrostatic", ["tank.wall=repulsive", "lattice.spacing=0.05", "physics.density_diffusion=0.1",
                                   "physics.scheme=riemann", "physics.xsph=0.3", "physics.shepard_interval=0"]),
 }
-# each case compiles the gather passes of its feature set only for this comparison (about 15 s
-# on a cold cache): the fast suite checks the splash's, `pytest -m slow` the other two
+# a comparison compiles the forms the time loop does not run (about 15 s for all three passes on
+# a cold cache): the fast suite checks the splash's continuity pass, whose once form the step
+# runs, `pytest -m slow` every pass of all three cases
 SLOW = {"capillary", "repulsive"}
 
 
@@ -48,7 +49,22 @@ def close(once, gather, what, nonzero=True):
     assert np.abs(once - gather).max() <= 1e-10 * scale, f"{what}: {np.abs(once - gather).max()} of {scale}"
 
 
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n in SLOW else n for n in CASES])
+def test_the_continuity_pass_each_pair_once_matches_its_gather_form(tmp_path):
+    sim = messy_state("splash", tmp_path)
+    it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
+    P, W = s.particles, s.work
+    fluid = P.kind == FLUID
+    S = it.fields(P, W)
+    n, dim = P.x.shape
+    drho, acc, xsph = np.zeros(n), np.zeros((n, dim)), np.zeros((n, dim))
+    it.passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
+    once = np.zeros(n)
+    it.passes.continuity_once(S, prm, g, (once,), W.nbr, W.schedule)
+    close(once[fluid], drho[fluid], "density rate")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", list(CASES))
 def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     sim = messy_state(name, tmp_path)
     it, s, prm, g = sim.integrator, sim.state, sim.prm, sim.grid_params
@@ -58,10 +74,11 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     S = it.fields(P, W)
     sched = (W.blocks, W.colour_start, W.block_owner)
     if sim.features.volume_moments:
+        moments = colour_width(s.dim, sim.features.velocity_gradient)  # the rest is the reorder's scratch
         passes.volume_moments(S, prm, g, (W.colour,), W.nbr)
-        gather = W.colour.copy()
+        gather = W.colour[:, :moments].copy()
         passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched)
-        close(W.colour, gather, "volume moments")
+        close(W.colour[:, :moments], gather, "volume moments")
     n, dim = P.x.shape
     acc, xsph, drho = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
     passes.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr)
