@@ -414,22 +414,23 @@ def make_integrator(passes, cache=True):
         if MOMENTS:
             volume_moments(S, prm, g, (W.colour,), nbr)
 
+    # the pass that computes the acceleration: Verlet's momentum half, or the fused loop of the
+    # predictor-corrector, which computes drho in the same sweep
+    force_rates = momentum_rates if VERLET else fluid_rates
+
     @jit
     def momentum(P, W, prm, g, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
-        if VERLET:
-            momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
-        else:
-            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+        force_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
             csf_acceleration(S, prm, g, (P.acc,), nbr)
 
     @jit
     def continuity(P, W, prm, g, nbr):
         """drho/dt (Verlet's second pass), with the walls and moments of the same step."""
-        continuity_once(fields(P, W), prm, g, (P.drho,), nbr, (W.blocks, W.colour_start, W.block_owner))
+        continuity_once(fields(P, W), prm, g, (P.drho,), nbr, (W.blocks, W.colour_start, W.block_owner))  # Work.schedule
 
     @jit
     def evaluate(P, W, prm, g, nbr):

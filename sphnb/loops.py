@@ -276,14 +276,14 @@ def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
 
     @jit
     def share_out(b0, b1, g, cell_start, blocks, owner, workers):
-        """owner[b] = the worker of block b: runs of consecutive blocks, about equal in particles."""
+        """owner[b] = the worker of block b: runs of consecutive blocks, about equal in particles
+        (owner first holds the particles before each block)."""
         total = 0
         for b in range(b0, b1):
+            owner[b] = total
             total += particles_in(b, g, cell_start, blocks)
-        before = 0
         for b in range(b0, b1):
-            owner[b] = min(workers - 1, (before * workers) // max(total, 1))
-            before += particles_in(b, g, cell_start, blocks)
+            owner[b] = min(workers - 1, (owner[b] * workers) // max(total, 1))
 
     @parallel_jit(cache)
     def run(S, prm, g, out, nbr, sched):
