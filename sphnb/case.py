@@ -632,7 +632,7 @@ def capillary_scales(case: Case) -> CapillaryScales | None:
         weber=rho * speed * speed * length / sigma,
         bond=rho * g * length * length / sigma,
         ohnesorge=mu / math.sqrt(rho * sigma * length),
-        froude=speed * speed / (g * length) if g > 0.0 else math.inf,
+        froude=speed * speed / (g * length) if g * length > 0.0 else math.inf,  # g * length may underflow
     )
 
 
