@@ -1,7 +1,8 @@
-"""Case files: parse, validate and resolve a TOML description of a 2-D SPH scene.
+"""Case files: parse, validate and resolve a TOML description of a 2-D or 3-D SPH scene.
 
 A case file describes the tank, the particle lattice, the fluid bodies
-(rectangular ``[[fluid]]`` blocks and circular ``[[droplet]]`` bodies), the
+(rectangular or cuboid ``[[fluid]]`` blocks, circular or spherical ``[[droplet]]``
+bodies), the
 physical model, the time integration and the output.  :func:`load_case` and
 :func:`parse_case` turn such a file into an immutable, fully resolved
 :class:`Case` (every default filled, ``h`` absolute, ``c0`` a number).
@@ -32,6 +33,7 @@ from .options import Calibration, Choice, Integrator, LatticeKind, Outflow, Sche
 from .physics.eos import hydrostatic_density, tait_stiffness
 from .physics.kernel import SUPPORT
 from .schema import ALWAYS_WRITTEN_FIELDS, ARRAY_SECTIONS, OUTPUT_FIELDS, REQUIRED, SECTIONS, Derived, Key
+from .schema import in_dimension
 from .schema import key as schema_key
 
 try:
@@ -157,10 +159,11 @@ def _usable(x: float) -> bool:
 class _Table:
     """One TOML table, read key by key as its section's schema says, for error messages by key path."""
 
-    def __init__(self, source: str, path: str, data: dict, label: str | None = None):
+    def __init__(self, source: str, path: str, data: dict, label: str | None = None, dim: int = 2):
         self.source = source
         self.path = path
         self.data = data
+        self.dim = dim  # the case's dimension: the length of every vector, flags and matrix
         self.keys = {k.name: k for k in SECTIONS[path.split("[")[0]]}
         where = label or f"[{path}]"
         for name in data:
@@ -186,7 +189,7 @@ class _Table:
         if name not in self.data:
             if spec.default is REQUIRED:
                 self.fail(f"missing required key {self.key(name)}")
-            return None if isinstance(spec.default, Derived) else spec.default
+            return None if isinstance(spec.default, Derived) else in_dimension(spec.default, spec.kind, self.dim)
         return _READERS[spec.kind](self, spec, self.key(name), self.data[name])
 
 
@@ -250,22 +253,32 @@ def _speed(t: _Table, spec: Key, path: str, value: Any) -> float | None:
     return _number(t, spec, path, value)
 
 
-def _vector(t: _Table, spec: Key, path: str, value: Any) -> tuple[float, float]:
-    if not isinstance(value, list) or len(value) != 2:
-        t.fail(f"{path}: expected an array of 2 numbers [x, y], got {_describe(value)}")
+def _in_dims(t: _Table) -> str:
+    return f"in a {t.dim}-D case"
+
+
+def _vector(t: _Table, spec: Key, path: str, value: Any) -> tuple[float, ...]:
+    """One number per axis: [x, y] in 2-D, [x, y, z] in 3-D."""
+    if not isinstance(value, list) or len(value) != t.dim:
+        axes = ", ".join("xyz"[: t.dim])
+        t.fail(f"{path}: expected an array of {t.dim} numbers [{axes}] {_in_dims(t)}, got {_describe(value)}")
     return tuple(_number(t, spec, f"{path}[{i}]", v) for i, v in enumerate(value))
 
 
-def _flags(t: _Table, spec: Key, path: str, value: Any) -> tuple[bool, bool]:
-    if not isinstance(value, list) or len(value) != 2 or not all(isinstance(v, bool) for v in value):
-        t.fail(f"{path}: expected [true|false, true|false] for [x, y], got {_describe(value)}")
+def _flags(t: _Table, spec: Key, path: str, value: Any) -> tuple[bool, ...]:
+    if not isinstance(value, list) or len(value) != t.dim or not all(isinstance(v, bool) for v in value):
+        axes = ", ".join("xyz"[: t.dim])
+        flags = ", ".join(["true|false"] * t.dim)
+        t.fail(f"{path}: expected [{flags}] for [{axes}] {_in_dims(t)}, got {_describe(value)}")
     return tuple(value)
 
 
-def _matrix(t: _Table, spec: Key, path: str, value: Any) -> tuple[tuple[float, float], tuple[float, float]]:
-    """A 2 x 2 matrix [[a, b], [c, d]] (rows)."""
-    if not isinstance(value, list) or len(value) != 2 or not all(isinstance(r, list) and len(r) == 2 for r in value):
-        t.fail(f"{path}: expected a 2 x 2 array [[a, b], [c, d]], got {_describe(value)}")
+def _matrix(t: _Table, spec: Key, path: str, value: Any) -> tuple[tuple[float, ...], ...]:
+    """A dim x dim matrix, as rows: [[a, b], [c, d]] in 2-D."""
+    n = t.dim
+    if not isinstance(value, list) or len(value) != n or not all(isinstance(r, list) and len(r) == n for r in value):
+        shape = "[[a, b], [c, d]]" if n == 2 else "[[a, b, c], [d, e, f], [g, h, i]]"
+        t.fail(f"{path}: expected a {n} x {n} array {shape} {_in_dims(t)}, got {_describe(value)}")
     return tuple(tuple(_number(t, spec, f"{path}[{i}][{k}]", v) for k, v in enumerate(r)) for i, r in enumerate(value))
 
 
@@ -304,7 +317,8 @@ _READERS = {
 
 @dataclass(frozen=True)
 class Tank:
-    """Rectangular tank ``[0, width] x [0, height]`` and its wall model (0 = automatic)."""
+    """Rectangular tank ``[0, width] x [0, height]`` (2-D) or box ``[0, width] x [0, depth] x
+    [0, height]`` (3-D, z vertical), open at the top, and its wall model (0 = automatic)."""
 
     width: float
     height: float
@@ -317,6 +331,17 @@ class Tank:
     free_slip: bool = True
     #: what a fluid particle leaving the domain does: stop the run or be removed
     outflow: Outflow = Outflow.STOP
+    #: the extent along y in 3-D (0 in 2-D)
+    depth: float = 0.0
+
+    @property
+    def dimension(self) -> int:
+        return 3 if self.depth > 0.0 else 2
+
+    @property
+    def lengths(self) -> tuple[float, ...]:
+        """The tank's extent along each axis, the vertical one last."""
+        return (self.width, self.depth, self.height) if self.depth > 0.0 else (self.width, self.height)
 
 
 @dataclass(frozen=True)
@@ -332,14 +357,21 @@ class Lattice:
     seed: int = 0
 
     @property
+    def dimension(self) -> int:
+        return self.kind.dimension
+
+    @property
     def nearest_spacing(self) -> float:
-        """Distance between nearest neighbours on the lattice."""
-        return self.spacing / math.sqrt(2.0) if self.kind == LatticeKind.STAGGERED else self.spacing
+        """Distance between nearest neighbours on the lattice: spacing sqrt(d) / 2 on the
+        centred lattices (staggered, bcc), the spacing on the square and cubic ones."""
+        return self.spacing * math.sqrt(self.dimension) / 2.0 if self.kind.centred else self.spacing
 
     @property
     def particle_area(self) -> float:
-        """Area (2-D volume) carried by one particle."""
-        return self.spacing**2 / 2.0 if self.kind == LatticeKind.STAGGERED else self.spacing**2
+        """The area (2-D) or volume (3-D) carried by one particle: spacing^d, halved on the
+        centred lattices."""
+        cell = self.spacing ** self.dimension
+        return cell / 2.0 if self.kind.centred else cell
 
 
 @dataclass(frozen=True)
@@ -378,10 +410,17 @@ class Probe:
 
 @dataclass(frozen=True)
 class Gauge:
-    """A vertical line x = const where the free-surface height is measured at every frame."""
+    """A vertical line, x = const (2-D) or (x, y) = const (3-D), where the free-surface height is
+    measured at every frame."""
 
     name: str
     x: float
+    y: float | None = None  # 3-D only
+
+    @property
+    def line(self) -> tuple[float, ...]:
+        """The line's horizontal coordinates."""
+        return (self.x,) if self.y is None else (self.x, self.y)
 
 
 @dataclass(frozen=True)
@@ -487,19 +526,30 @@ class Case:
         """``|gravity|``."""
         return math.hypot(*self.physics.gravity)
 
+    @property
+    def vertical(self) -> int:
+        """The vertical axis: y in 2-D, z in 3-D."""
+        return self.dimension - 1
+
     def to_dict(self) -> dict[str, Any]:
         """The resolved case as a plain TOML-shaped document (lists, no tuples)."""
         physics = _plain_fields(self.physics)
         del physics["c0_auto"]
+        tank = _plain_fields(self.tank)
+        gauges = [_plain_fields(g) for g in self.gauges]
+        if self.dimension == 2:  # the 3-D-only keys
+            del tank["depth"]
+            for g in gauges:
+                del g["y"]
         return {
             "case": {"name": self.name, "dimension": self.dimension, "description": self.description},
-            "tank": _plain_fields(self.tank),
+            "tank": tank,
             "lattice": _plain_fields(self.lattice),
             "smoothing": {"h": self.h},
             "fluid": [_plain_fields(block) for block in self.fluids],
             "droplet": [_plain_fields(drop) for drop in self.droplets],
             "probe": [_plain_fields(p) for p in self.probes],
-            "gauge": [_plain_fields(g) for g in self.gauges],
+            "gauge": gauges,
             "physics": physics,
             "time": _plain_fields(self.time),
             "output": _plain_fields(self.output),
@@ -534,51 +584,53 @@ def _plain(value: Any) -> Any:
 def reference_speed(case_like: Any) -> float:
     """Characteristic flow speed of a case; the automatic sound speed is 10x this.
 
-    ``case_like`` needs ``tank.width``, ``fluids``, ``droplets`` and
+    ``case_like`` needs ``tank.lengths``, ``fluids``, ``droplets`` and
     ``physics.gravity`` (a :class:`Case` qualifies).  Blocks spanning the tank
     contribute ``sqrt(g H)`` (a dam-break front ``2 sqrt(g H)`` otherwise) plus
     their speed; droplets contribute their impact speed after falling onto the
     highest block top beneath them (or the floor).
     """
     return _reference_speed(
-        case_like.tank.width, case_like.fluids, case_like.droplets, case_like.physics.gravity
+        case_like.tank.lengths, case_like.fluids, case_like.droplets, case_like.physics.gravity
     )
 
 
-def _reference_speed(width, fluids, droplets, gravity) -> float:
-    return max((speed for _, speed in _body_speeds(width, fluids, droplets, gravity)), default=0.0)
+def _reference_speed(lengths, fluids, droplets, gravity) -> float:
+    return max((speed for _, speed in _body_speeds(lengths, fluids, droplets, gravity)), default=0.0)
 
 
-def _body_speeds(width, fluids, droplets, gravity) -> Iterable[tuple[str, float]]:
-    """``(body, speed)`` of every fluid body, as :func:`reference_speed` describes.  Extreme
-    inputs give an infinite speed rather than an overflow."""
+def _body_speeds(lengths, fluids, droplets, gravity) -> Iterable[tuple[str, float]]:
+    """``(body, speed)`` of every fluid body, as :func:`reference_speed` describes; ``lengths``
+    is the tank's extent per axis, the vertical one last.  Extreme inputs give an infinite
+    speed rather than an overflow."""
     g = math.hypot(*gravity)
+    up = len(lengths) - 1
+    horizontal = range(up)
     for i, block in enumerate(fluids):
-        depth = block.upper[1] - block.lower[1]
-        spans_tank = (
-            block.lower[0] <= FULL_WIDTH_TOLERANCE and block.upper[0] >= width - FULL_WIDTH_TOLERANCE
-        )
+        depth = block.upper[up] - block.lower[up]
+        spans_tank = all(block.lower[a] <= FULL_WIDTH_TOLERANCE and block.upper[a] >= lengths[a] - FULL_WIDTH_TOLERANCE
+                         for a in horizontal)
         wave = math.sqrt(g * depth) * (1.0 if spans_tank else 2.0)
-        size = math.hypot(block.upper[0] - block.lower[0], depth)
+        size = math.hypot(*(u - l for l, u in zip(block.lower, block.upper)))
         field = abs(block.amplitude) if block.velocity_field == VelocityField.TAYLOR_GREEN else 0.0
         if block.velocity_field == VelocityField.LINEAR:
             field = _matrix_norm(block.velocity_gradient) * 0.5 * size
         yield f"fluid[{i}]", wave + math.hypot(*block.velocity) + field
     for i, drop in enumerate(droplets):
-        cx, cy = drop.centre
-        bottom = cy - drop.radius
+        c = drop.centre
+        bottom = c[up] - drop.radius
         surface = max(
             (
-                block.upper[1]
+                block.upper[up]
                 for block in fluids
-                if block.lower[0] <= cx <= block.upper[0]
-                and block.upper[1] <= bottom + GEOMETRY_TOLERANCE
+                if all(block.lower[a] <= c[a] <= block.upper[a] for a in horizontal)
+                and block.upper[up] <= bottom + GEOMETRY_TOLERANCE
             ),
             default=0.0,
         )
         fall = max(bottom - surface, 0.0)
-        vx, vy = drop.velocity
-        yield f"droplet[{i}]", (math.sqrt(vx * vx + vy * vy + 2.0 * g * fall)
+        v2 = sum(v * v for v in drop.velocity)
+        yield f"droplet[{i}]", (math.sqrt(v2 + 2.0 * g * fall)
                                 + _matrix_norm(drop.velocity_gradient) * drop.radius)
 
 
@@ -619,11 +671,10 @@ def capillary_scales(case: Case) -> CapillaryScales | None:
     sigma = case.physics.surface_tension
     if not sigma:
         return None
-    speeds = dict(_body_speeds(case.tank.width, case.fluids, case.droplets, case.physics.gravity))
+    speeds = dict(_body_speeds(case.tank.lengths, case.fluids, case.droplets, case.physics.gravity))
     sizes = {f"droplet[{i}]": 2.0 * d.radius for i, d in enumerate(case.droplets)}
     if not sizes:
-        sizes = {f"fluid[{i}]": min(b.upper[0] - b.lower[0], b.upper[1] - b.lower[1])
-                 for i, b in enumerate(case.fluids)}
+        sizes = {f"fluid[{i}]": min(u - l for l, u in zip(b.lower, b.upper)) for i, b in enumerate(case.fluids)}
     body = min(sizes, key=sizes.get)
     length, speed = sizes[body], speeds[body]
     rho, g, mu = case.physics.rho0, case.gravity_magnitude, case.physics.viscosity
@@ -637,7 +688,7 @@ def capillary_scales(case: Case) -> CapillaryScales | None:
 
 
 def _matrix_norm(m) -> float:
-    """Frobenius norm of a 2 x 2 matrix (bounds the speed of a linear field per metre)."""
+    """Frobenius norm of a square matrix (bounds the speed of a linear field per metre)."""
     return math.sqrt(sum(v * v for row in m for v in row))
 
 
@@ -756,17 +807,17 @@ def apply_override(doc: dict, assignment: str, source: str = "<case>") -> None:
 # --------------------------------------------------------------------------
 
 
-def _section(doc: dict, source: str, name: str) -> _Table:
-    return _Table(source, name, doc.get(name, {}))
+def _section(doc: dict, source: str, name: str, dim: int = 2) -> _Table:
+    return _Table(source, name, doc.get(name, {}), dim=dim)
 
 
-def _array_section(doc: dict, source: str, name: str) -> list[_Table]:
+def _array_section(doc: dict, source: str, name: str, dim: int = 2) -> list[_Table]:
     tables = []
     for i, entry in enumerate(doc.get(name, [])):
         path = f"{name}[{i}]"
         if not isinstance(entry, dict):
             _fail(source, f"{path}: expected a table written as [[{name}]], got {_describe(entry)}")
-        tables.append(_Table(source, path, entry, label=path))
+        tables.append(_Table(source, path, entry, label=path, dim=dim))
     return tables
 
 
@@ -802,20 +853,21 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
         name = _default_name(source)
     if not _NAME_PATTERN.fullmatch(name):
         meta.fail(f"case.name = {name!r} is not valid: use only letters, digits, '_', '.' and '-'")
-    dimension = _read_dimension(meta)
+    dimension = meta.read("dimension")
     description = meta.read("description")
+    d = dimension
 
-    tank = _read_tank(_section(doc, source, "tank"))
-    lattice = _read_lattice(_section(doc, source, "lattice"))
-    h = _read_smoothing(_section(doc, source, "smoothing"), lattice)
-    fluids = tuple(_read_fluid(t) for t in _array_section(doc, source, "fluid"))
-    droplets = tuple(_read_droplet(t) for t in _array_section(doc, source, "droplet"))
-    physics_table = _section(doc, source, "physics")
+    tank = _read_tank(_section(doc, source, "tank", d))
+    lattice = _read_lattice(_section(doc, source, "lattice", d))
+    h = _read_smoothing(_section(doc, source, "smoothing", d), lattice)
+    fluids = tuple(_read_fluid(t) for t in _array_section(doc, source, "fluid", d))
+    droplets = tuple(_read_droplet(t) for t in _array_section(doc, source, "droplet", d))
+    physics_table = _section(doc, source, "physics", d)
     physics = _read_physics(physics_table)
-    time = _read_time(_section(doc, source, "time"))
-    output = _read_output(_section(doc, source, "output"), name, time)
-    probes = tuple(_read_probe(t, tank) for t in _array_section(doc, source, "probe"))
-    gauges = tuple(_read_gauge(t, tank) for t in _array_section(doc, source, "gauge"))
+    time = _read_time(_section(doc, source, "time", d))
+    output = _read_output(_section(doc, source, "output", d), name, time)
+    probes = tuple(_read_probe(t, tank) for t in _array_section(doc, source, "probe", d))
+    gauges = tuple(_read_gauge(t, tank) for t in _array_section(doc, source, "gauge", d))
     names = [p.name for p in probes] + [g.name for g in gauges]
     for i, n in enumerate(names):
         if n in names[:i]:
@@ -832,9 +884,10 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
             f"would feel the force; raise it above {_g(lattice.nearest_spacing / h)}"
         )
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
+        everywhere = ", ".join(["true"] * dimension)
         physics_table.fail(
             f"physics.background_pressure = {physics.background_pressure!r} needs a flow without a free "
-            "surface (tank.periodic = [true, true] and no droplets): at a free surface it would push "
+            f"surface (tank.periodic = [{everywhere}] and no droplets): at a free surface it would push "
             "the particles apart"
         )
 
@@ -895,17 +948,14 @@ def _check_start_pressures(case: Case) -> None:
                                f"Pa, which needs rho = {_g(rho)} kg/m^3, {bounds}")
 
 
-def _read_dimension(t: _Table) -> int:
-    """``case.dimension``, with a word on 3-D before the schema's choices refuse it."""
-    raw = t.data.get("dimension")
-    if type(raw) is int and raw == 3:
-        supported = t.spec("dimension").choices[0]
-        t.fail(f"case.dimension = 3: 3-D cases are not supported yet (set dimension = {supported})")
-    return t.read("dimension")
-
-
 def _read_tank(t: _Table) -> Tank:
+    depth = t.read("depth")
+    if t.dim == 2 and depth is not None:
+        t.fail(f"tank.depth = {depth!r}: a 2-D case has no depth (set case.dimension = 3 for a box tank)")
+    if t.dim == 3 and depth is None:
+        t.fail("missing required key tank.depth: a 3-D tank is [0, width] x [0, depth] x [0, height]")
     return Tank(
+        depth=depth or 0.0,
         width=t.read("width"),
         height=t.read("height"),
         wall=t.read("wall"),
@@ -919,15 +969,23 @@ def _read_tank(t: _Table) -> Tank:
 
 
 def _read_lattice(t: _Table) -> Lattice:
+    kind = t.read("kind")
+    if kind is None:
+        kind = LatticeKind.STAGGERED if t.dim == 2 else LatticeKind.BCC
+    if kind.dimension != t.dim:
+        fits = [k.label for k in LatticeKind if k.dimension == t.dim]
+        t.fail(f"lattice.kind = {kind.label!r} is a {kind.dimension}-D lattice: a {t.dim}-D case takes "
+               f"{_choices(fits)}")
     lattice = Lattice(
-        kind=t.read("kind"),
+        kind=kind,
         spacing=t.read("spacing"),
         perturbation=t.read("perturbation"),
         seed=t.read("seed"),
     )
     area = _particle_area(lattice)
     if not _usable(area):
-        t.fail(f"lattice.spacing = {lattice.spacing!r} gives a particle area of {_g(area)} m^2, beyond what "
+        t.fail(f"lattice.spacing = {lattice.spacing!r} gives a particle {'area' if t.dim == 2 else 'volume'} "
+               f"of {_g(area)} m^{t.dim}, beyond what "
                "floating point can compute with: choose a spacing of a physical size")
     return lattice
 
@@ -963,12 +1021,14 @@ def _read_smoothing(t: _Table, lattice: Lattice) -> float:
 def _read_fluid(t: _Table) -> FluidBlock:
     lower = t.read("lower")
     upper = t.read("upper")
-    for axis, label in enumerate("xy"):
+    for axis, label in enumerate("xyz"[: t.dim]):
         if lower[axis] >= upper[axis]:
             t.fail(
                 f"{t.path}: lower {label} = {lower[axis]!r} must be less than upper "
-                f"{label} = {upper[axis]!r} (lower is the bottom-left corner)"
+                f"{label} = {upper[axis]!r} (lower is the lowest corner)"
             )
+    if t.dim == 3 and t.read("velocity_field") == VelocityField.TAYLOR_GREEN:
+        t.fail(f"{t.key('velocity_field')} = 'taylor-green' is a 2-D field: a 3-D block takes 'uniform' or 'linear'")
     return FluidBlock(
         lower=lower,
         upper=upper,
@@ -999,9 +1059,11 @@ def _probe_name(t: _Table) -> str:
 def _read_probe(t: _Table, tank: Tank) -> Probe:
     name = _probe_name(t)
     point = t.read("point")
-    if not (0.0 <= point[0] <= tank.width and 0.0 <= point[1] <= 2.0 * tank.height):
-        t.fail(f"{t.key('point')} = {list(point)} lies outside the tank (0 to {tank.width:g} m across, "
-               f"0 to {2 * tank.height:g} m up)")
+    reach = tank.lengths[:-1] + (2.0 * tank.height,)
+    if not all(0.0 <= c <= r for c, r in zip(point, reach)):
+        across = " and ".join(f"0 to {r:g} m along {a}" for a, r in zip("xyz", reach[:-1]))
+        t.fail(f"{t.key('point')} = {list(point)} lies outside the tank ({across}, "
+               f"0 to {reach[-1]:g} m up)")
     return Probe(name=name, point=point)
 
 
@@ -1010,7 +1072,15 @@ def _read_gauge(t: _Table, tank: Tank) -> Gauge:
     x = t.read("x")
     if not 0.0 <= x <= tank.width:
         t.fail(f"{t.key('x')} = {x!r} lies outside the tank (0 to {tank.width:g} m)")
-    return Gauge(name=name, x=x)
+    y = t.read("y")
+    if t.dim == 2 and y is not None:
+        t.fail(f"{t.key('y')} = {y!r}: a 2-D gauge is the line x = const and takes no y")
+    if t.dim == 3:
+        if y is None:
+            t.fail(f"missing required key {t.key('y')}: a 3-D gauge is the vertical line at (x, y)")
+        if not 0.0 <= y <= tank.depth:
+            t.fail(f"{t.key('y')} = {y!r} lies outside the tank (0 to {tank.depth:g} m)")
+    return Gauge(name=name, x=x, y=y)
 
 
 def _read_physics(t: _Table) -> Physics:
@@ -1091,50 +1161,59 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
     """Check that the bodies fit the tank, resolve on the lattice and do not overlap."""
     if not fluids and not droplets:
         _fail(source, "the case has no fluid: add a [[fluid]] block or a [[droplet]]")
-    width, height = tank.width, tank.height
+    lengths = tank.lengths
+    dim = len(lengths)
+    labels = "xyz"[:dim]
+    size_keys = ("tank.width", "tank.depth", "tank.height") if dim == 3 else ("tank.width", "tank.height")
+    extents = ("width", "depth", "height") if dim == 3 else ("width", "height")
     spacing = lattice.spacing
     tol = GEOMETRY_TOLERANCE
-    tank_text = f"the tank spans [0, {_g(width)}] x [0, {_g(height)}]"
+    tank_text = "the tank spans " + " x ".join(f"[0, {_g(n)}]" for n in lengths)
 
     for i, block in enumerate(fluids):
         body = f"fluid[{i}]"
-        for axis, label, size, size_key in ((0, "x", width, "tank.width"), (1, "y", height, "tank.height")):
+        for axis, label in enumerate(labels):
             if block.lower[axis] < -tol:
                 _fail(source, f"{body} lies partly outside the tank: lower {label} = "
                               f"{block.lower[axis]!r} is below 0 ({tank_text})")
-            if block.upper[axis] > size + tol:
+            if block.upper[axis] > lengths[axis] + tol:
                 _fail(source, f"{body} lies partly outside the tank: upper {label} = "
-                              f"{block.upper[axis]!r} exceeds {size_key} = {size!r} ({tank_text})")
-        for axis, label in ((0, "width"), (1, "height")):
+                              f"{block.upper[axis]!r} exceeds {size_keys[axis]} = {lengths[axis]!r} ({tank_text})")
+        for axis, label in enumerate(extents):
             extent = block.upper[axis] - block.lower[axis]
             if extent < 2.0 * spacing * (1 - 1e-9):
                 _fail(source, f"{body} is too small for the lattice: its {label} {_g(extent)} is less "
                               f"than 2 x lattice.spacing = {_g(2.0 * spacing)}: reduce lattice.spacing "
                               "or enlarge the block")
 
+    shape = "circle" if dim == 2 else "sphere"
     for i, drop in enumerate(droplets):
         body = f"droplet[{i}]"
-        (cx, cy), r = drop.centre, drop.radius
-        edges = (
-            (cx - r < -tol, f"its left edge x = centre x - radius = {_g(cx - r)} is below 0"),
-            (cx + r > width + tol, f"its right edge x = centre x + radius = {_g(cx + r)} exceeds tank.width = {width!r}"),
-            (cy - r < -tol, f"its bottom y = centre y - radius = {_g(cy - r)} is below the floor y = 0"),
-            (cy + r > height + tol, f"its top y = centre y + radius = {_g(cy + r)} exceeds tank.height = {height!r}"),
-        )
-        for outside, why in edges:
-            if outside:
-                _fail(source, f"{body} lies partly outside the tank: {why} ({tank_text})")
+        c, r = drop.centre, drop.radius
+        for axis, label in enumerate(labels):
+            vertical = axis == dim - 1
+            near, far = ("bottom", "top") if vertical else (("left edge", "right edge") if axis == 0 else
+                                                              ("front", "back"))
+            low = f"the floor {label} = 0" if vertical else "0"
+            if c[axis] - r < -tol:
+                _fail(source, f"{body} lies partly outside the tank: its {near} {label} = centre {label} - radius "
+                              f"= {_g(c[axis] - r)} is below {low} ({tank_text})")
+            if c[axis] + r > lengths[axis] + tol:
+                _fail(source, f"{body} lies partly outside the tank: its {far} {label} = centre {label} + "
+                              f"radius = {_g(c[axis] + r)} exceeds {size_keys[axis]} = {lengths[axis]!r} "
+                              f"({tank_text})")
         if r < spacing * (1 - 1e-9):
             _fail(source, f"{body} is too small for the lattice: its radius {r!r} is less than "
                           f"lattice.spacing = {spacing!r}: reduce lattice.spacing or enlarge the droplet")
 
     for j, second in enumerate(fluids):
         for i, first in enumerate(fluids[:j]):
-            x0, x1 = max(first.lower[0], second.lower[0]), min(first.upper[0], second.upper[0])
-            y0, y1 = max(first.lower[1], second.lower[1]), min(first.upper[1], second.upper[1])
-            if x1 - x0 > tol and y1 - y0 > tol:
-                _fail(source, f"fluid[{j}] overlaps fluid[{i}] (they share the region [{_g(x0)}, {_g(x1)}] "
-                              f"x [{_g(y0)}, {_g(y1)}]): fluid bodies must not intersect")
+            lo = [max(a, b) for a, b in zip(first.lower, second.lower)]
+            hi = [min(a, b) for a, b in zip(first.upper, second.upper)]
+            if all(u - l > tol for l, u in zip(lo, hi)):
+                region = " x ".join(f"[{_g(l)}, {_g(u)}]" for l, u in zip(lo, hi))
+                _fail(source, f"fluid[{j}] overlaps fluid[{i}] (they share the region {region}): fluid "
+                              "bodies must not intersect")
 
     for j, second in enumerate(droplets):
         for i, first in enumerate(droplets[:j]):
@@ -1146,36 +1225,45 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
 
     for i, drop in enumerate(droplets):
         for j, block in enumerate(fluids):
-            why = _droplet_block_overlap(drop, block)
+            why = _droplet_block_overlap(drop, block, shape)
             if why:
                 _fail(source, f"droplet[{i}] overlaps fluid[{j}] ({why}): fluid bodies must not intersect")
 
-    half_side = min(width, height) / 2.0
+    half_side = min(lengths) / 2.0
     if 2.0 * h >= half_side:
         _fail(source, f"kernel support 2h = {_g(2.0 * h)} is not smaller than half the smaller tank "
                       f"side ({_g(half_side)}): reduce smoothing.h or lattice.spacing, or enlarge the tank")
 
 
-def _droplet_block_overlap(drop: Droplet, block: FluidBlock) -> str | None:
+def _point_text(p) -> str:
+    return "(" + ", ".join(_g(v) for v in p) + ")"
+
+
+def _droplet_block_overlap(drop: Droplet, block: FluidBlock, shape: str = "circle") -> str | None:
     """Explain how a droplet intersects a block, or return None if it does not."""
-    (cx, cy), r = drop.centre, drop.radius
-    (lx, ly), (ux, uy) = block.lower, block.upper
-    px, py = min(max(cx, lx), ux), min(max(cy, ly), uy)
-    distance = math.hypot(cx - px, cy - py)
+    c, r = drop.centre, drop.radius
+    dim = len(c)
+    up = dim - 1
+    nearest = [min(max(ci, lo), hi) for ci, lo, hi in zip(c, block.lower, block.upper)]
+    distance = math.dist(c, nearest)
     if distance >= r - GEOMETRY_TOLERANCE:
         return None
-    within_x, within_y = lx <= cx <= ux, ly <= cy <= uy
-    if within_x and within_y:
-        return f"its centre ({_g(cx)}, {_g(cy)}) lies inside the block"
-    if within_x and cy > uy:
-        return f"the circle reaches down to y = {_g(cy - r)}, below the block top y = {_g(uy)}"
-    if within_x:
-        return f"the circle reaches up to y = {_g(cy + r)}, above the block bottom y = {_g(ly)}"
-    if within_y and cx > ux:
-        return f"the circle reaches x = {_g(cx - r)}, left of the block's right side x = {_g(ux)}"
-    if within_y:
-        return f"the circle reaches x = {_g(cx + r)}, right of the block's left side x = {_g(lx)}"
-    return (f"the block corner ({_g(px)}, {_g(py)}) is {_g(distance)} from the droplet centre, "
+    within = [lo <= ci <= hi for ci, lo, hi in zip(c, block.lower, block.upper)]
+    label = "xyz"[:dim]
+    if all(within):
+        return f"its centre {_point_text(c)} lies inside the block"
+    if all(within[:up]) and c[up] > block.upper[up]:
+        return f"the {shape} reaches down to {label[up]} = {_g(c[up] - r)}, below the block top {label[up]} = {_g(block.upper[up])}"
+    if all(within[:up]):
+        return f"the {shape} reaches up to {label[up]} = {_g(c[up] + r)}, above the block bottom {label[up]} = {_g(block.lower[up])}"
+    outside = [a for a in range(dim) if not within[a]]
+    if len(outside) == 1:
+        a = outside[0]
+        if c[a] > block.upper[a]:
+            return f"the {shape} reaches {label[a]} = {_g(c[a] - r)}, below the block's upper {label[a]} = {_g(block.upper[a])}"
+        return f"the {shape} reaches {label[a]} = {_g(c[a] + r)}, above the block's lower {label[a]} = {_g(block.lower[a])}"
+    what = "corner" if len(outside) == dim else "edge"
+    return (f"the block {what} point {_point_text(nearest)} is {_g(distance)} from the droplet centre, "
             f"less than the radius {_g(r)}")
 
 
@@ -1193,7 +1281,8 @@ def _check_size(source, tank: Tank, lattice: Lattice, h: float) -> None:
     """Refuse a case whose tank would need more than MAX_ELEMENTS particles or cells."""
     for what, count, fix in _element_counts(tank, lattice, h):
         if not count <= MAX_ELEMENTS:
-            _fail(source, f"the tank ({tank.width:g} m x {tank.height:g} m) at lattice.spacing = "
+            size = " x ".join(f"{n:g} m" for n in tank.lengths)
+            _fail(source, f"the tank ({size}) at lattice.spacing = "
                           f"{lattice.spacing:g} m would need about {count:.3g} {what} (limit "
                           f"{MAX_ELEMENTS:.0e}): {fix}")
 
@@ -1202,29 +1291,47 @@ def _element_counts(tank: Tank, lattice: Lattice, h: float) -> list[tuple[str, f
     """``(what, count, how to lower it)`` for the fluid particles (at most a full tank), the
     wall particles and the grid cells that scene.build_scene would create.  The counts are
     ratios of lengths, so extreme sizes give inf rather than an overflow or a division by 0."""
-    width, height = tank.width, tank.height
-    dw = math.sqrt(lattice.particle_area)  # the dummy-wall spacing
+    lengths = tank.lengths
+    dim = len(lengths)
+    dw = lattice.particle_area ** (1.0 / dim)  # the dummy-wall spacing
     support = SUPPORT * h
+    horizontal = lengths[:-1]
+    height = lengths[-1]
+    floor = math.prod(horizontal)  # the floor's length (2-D) or area (3-D)
+    sides = 2.0 * height * (sum(horizontal) if dim == 2 else horizontal[0] + horizontal[1])
     if tank.wall == WallModel.DUMMY:
         layers = tank.layers or math.ceil(support / dw)
-        walls = layers * ((width + 2.0 * height) / dw + 2.0 * layers)
+        pad = 2.0 * layers * dw  # the corners and edges the layers add on each horizontal axis
+        walls = layers * ((math.prod(x + pad for x in horizontal) + sides) / dw ** (dim - 1))
         walls_fix = "lower tank.layers" if tank.layers else "make the tank smaller or the spacing larger"
         margin = layers * dw
     else:
-        walls = (width + 2.0 * height) / (tank.repulsive_spacing or 0.5 * lattice.spacing)
+        walls = (floor + sides) / (tank.repulsive_spacing or 0.5 * lattice.spacing) ** (dim - 1)
         walls_fix, margin = "raise tank.repulsive_spacing", 0.0
     reach = 2.0 * (margin + support) / h  # cells of side h beyond the tank, both sides together
+    cells = math.prod(x / h + reach for x in horizontal) * (2.0 * height / h + reach)
     return [
-        ("fluid particles", (width / dw) * (height / dw), "make the tank smaller or the spacing larger"),
+        ("fluid particles", math.prod(x / dw for x in lengths), "make the tank smaller or the spacing larger"),
         ("wall particles", walls, walls_fix),
-        ("grid cells", (width / h + reach) * (2.0 * height / h + reach),
-         "make the tank smaller or the spacing larger"),
+        ("grid cells", cells, "make the tank smaller or the spacing larger"),
     ]
+
+
+def estimated_counts(case: Case) -> dict[str, float]:
+    """About how many fluid particles (the bodies' areas or volumes over the particle's),
+    wall particles and grid cells a case's scene holds, without building it (for the memory
+    estimate that `sphnb check` prints and `sphnb run` checks)."""
+    dim = case.dimension
+    ball = math.pi if dim == 2 else 4.0 / 3.0 * math.pi
+    size = sum(math.prod(u - l for l, u in zip(b.lower, b.upper)) for b in case.fluids)
+    size += sum(ball * d.radius ** dim for d in case.droplets)
+    counts = {what: count for what, count, _ in _element_counts(case.tank, case.lattice, case.h)}
+    return {"fluid": size / case.particle_area, "wall": counts["wall particles"], "cells": counts["grid cells"]}
 
 
 def _checked_reference_speed(source, tank: Tank, fluids, droplets, physics: Physics) -> float:
     """The reference speed, after refusing a body whose speed is not finite."""
-    speeds = dict(_body_speeds(tank.width, fluids, droplets, physics.gravity))
+    speeds = dict(_body_speeds(tank.lengths, fluids, droplets, physics.gravity))
     for body, speed in speeds.items():
         if not math.isfinite(speed):
             _fail(source, f"{body}: its reference speed (from physics.gravity and its size, velocity and "
@@ -1245,12 +1352,13 @@ def _check_densities(source, lattice: Lattice, fluids, physics: Physics) -> None
     area = lattice.particle_area
     if not _usable(rho0 * area):
         _fail(source, f"physics.rho0 = {rho0!r} and lattice.spacing = {lattice.spacing!r} give a particle "
-                      f"mass of {_g(rho0 * area)} kg/m, beyond what floating point can compute with")
-    g = -physics.gravity[1]
+                      f"mass of {_g(rho0 * area)} kg{'/m' if lattice.dimension == 2 else ''}, beyond what "
+                      "floating point can compute with")
+    g = -physics.gravity[-1]
     for i, block in enumerate(fluids):
         # the branches of scene.block_density
         if block.hydrostatic and g > 0.0:
-            bottom = hydrostatic_density(block.upper[1] - block.lower[1], rho0, stiffness, gamma, g)
+            bottom = hydrostatic_density(block.upper[-1] - block.lower[-1], rho0, stiffness, gamma, g)
             if not _usable(bottom * area):
                 _fail(source, f"fluid[{i}]: its hydrostatic density at the bottom is {_g(bottom)} kg/m^3 "
                               "(from physics.rho0, physics.gravity, physics.c0 and its height), beyond what "

@@ -216,15 +216,24 @@ def resume(checkpoint, end_time, threads, quiet):
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a case value (repeatable).")
 def check(case_file, overrides):
     """Validate CASE_FILE and print what a run would do."""
+    from .solver import memory_estimate
+
     case = _load(case_file, overrides)
     sim = _simulation(case, None)
     sc = sim.scene
+    need = memory_estimate(case)
+    measure = "area" if case.dimension == 2 else "volume"
+    unit = f"m^{case.dimension}"
     limits = ", ".join(f"{k} {v:.3g} s" for k, v in sim.limits.items() if math.isfinite(v))
     dt = case.time.dt or sim.stable_dt()
     lines = [
         f"case          {case.name}: {case.description}" if case.description else f"case          {case.name}",
         f"particles     {sc.n_fluid} fluid, {sc.n_wall} wall ({case.tank.wall}, {sc.wall_layers} layer(s)), {sc.n} total",
-        f"fluid area    {sc.n_fluid * case.particle_area:.6g} m^2 from the lattice",
+        f"fluid {measure:<7} {sc.n_fluid * case.particle_area:.6g} {unit} from the lattice",
+        f"dimension     {case.dimension}-D, tank " + " x ".join(f"{n:g}" for n in case.tank.lengths) + " m"
+        + (", periodic in " + ", ".join(a for a, p in zip("xyz", case.tank.periodic) if p) if any(case.tank.periodic) else ""),
+        f"memory        about {need['bytes'] / 2**20:.0f} MiB at the peak ({need['per_particle']:.0f} bytes per particle, "
+        f"{need['cells']:.3g} grid cells)",
         f"lattice       {case.lattice.kind}, spacing {case.lattice.spacing:g} m, nearest neighbour {case.nearest_spacing:.6g} m",
         f"smoothing     h = {case.h:.9g} m (h/dx = {case.h / case.nearest_spacing:.3f}), support {2 * case.h:.6g} m",
         f"sound speed   c0 = {case.physics.c0:.6g} m/s ({'10 x reference speed ' + format(case.reference_speed, '.4g') + ' m/s' if case.physics.c0_auto else 'given'})",
@@ -237,8 +246,9 @@ def check(case_file, overrides):
         f"output        {sim.out_dir}: {len(case.output.times)} listed frame times" + (f", every {case.output.interval:g} s" if case.output.interval else ""),
     ]
     if case.probes or case.gauges:
-        sampled = [f"probe {p.name} at ({p.point[0]:g}, {p.point[1]:g}) m" for p in case.probes]
-        sampled += [f"gauge {g.name} at x = {g.x:g} m" for g in case.gauges]
+        sampled = [f"probe {p.name} at (" + ", ".join(f"{c:g}" for c in p.point) + ") m" for p in case.probes]
+        sampled += [f"gauge {g.name} at " + (f"x = {g.x:g} m" if g.y is None else f"(x, y) = ({g.x:g}, {g.y:g}) m")
+                    for g in case.gauges]
         lines.append(f"sampled       {'; '.join(sampled)}")
     click.echo("\n".join(lines))
 

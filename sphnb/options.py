@@ -68,8 +68,20 @@ class Calibration(Choice):
 class LatticeKind(Choice):
     """The initial particle lattice (sphnb.scene)."""
 
-    STAGGERED = 0, "staggered"
-    SQUARE = 1, "square"
+    STAGGERED = 0, "staggered"  # 2-D: two square lattices offset by half a spacing
+    SQUARE = 1, "square"  # 2-D
+    BCC = 2, "bcc"  # 3-D: body-centred cubic, two cubic lattices offset by half a spacing
+    CUBIC = 3, "cubic"  # 3-D: simple cubic
+
+    @property
+    def dimension(self):
+        """The dimension the lattice fills."""
+        return 3 if self in (LatticeKind.BCC, LatticeKind.CUBIC) else 2
+
+    @property
+    def centred(self):
+        """Two interleaved lattices offset by half a spacing on every axis (staggered, bcc)."""
+        return self in (LatticeKind.STAGGERED, LatticeKind.BCC)
 
 
 class VelocityField(Choice):

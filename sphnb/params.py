@@ -49,8 +49,8 @@ class Params(NamedTuple):
     declump_strength: float  # declumping A h U (m^2/s)
     declump_r2: float  # declumping acts below this squared distance, (0.75 dx)^2 (m^2)
     w_declump: float  # W at 0.75 dx
-    tank_x: float  # the tank's fluid region [0, tank_x] x [0, tank_y] (x [0, tank_z]): walls lie outside
-    tank_y: float
+    tank_x: float  # the tank's fluid region [0, tank_x] x [0, tank_y] (x [0, tank_z]), per axis, the
+    tank_y: float  # vertical one last (y in 2-D, z in 3-D): walls lie outside
     tank_z: float
 
 
@@ -88,9 +88,9 @@ def make_params(case, scene, pair_strength):
         declump_strength=float(ph.declumping * h * case.reference_speed),
         declump_r2=float((DECLUMP_DISTANCE * case.nearest_spacing) ** 2),
         w_declump=float(wendland_w(DECLUMP_DISTANCE * case.nearest_spacing, h, a_d)),
-        tank_x=float(case.tank.width),
-        tank_y=float(case.tank.height),
-        tank_z=float(getattr(case.tank, "depth", 0.0)),
+        tank_x=float(case.tank.lengths[0]),
+        tank_y=float(case.tank.lengths[1]),
+        tank_z=float(case.tank.lengths[2]) if case.dimension == 3 else 0.0,
     )
 
 

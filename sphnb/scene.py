@@ -1,16 +1,17 @@
 """Scene building: turn a validated Case into particles.
 
 Fluid bodies are filled from a lattice (docs/method.md, "Notation", and the README's
-"The paper's case"): `square` is one square lattice of the given spacing; `staggered` is
-two interleaved square lattices offset by half a spacing in x and y, so the
-nearest-neighbour distance is spacing/sqrt(2) and each particle stands for an
-area spacing^2/2. Pools use a lattice anchored to the tank so that blocks tile
-their area exactly; droplets use a lattice centred on the droplet, which keeps
-the drop mirror-symmetric about its vertical axis.
+"The paper's case"): `square` (2-D) and `cubic` (3-D) are one lattice of the given
+spacing; `staggered` (2-D) and `bcc` (3-D, body-centred cubic) are two interleaved
+lattices offset by half a spacing on every axis, so the nearest-neighbour distance is
+spacing sqrt(d)/2 and each particle stands for spacing^d / 2. Pools use a lattice
+anchored to the tank so that blocks tile their area (volume) exactly; droplets use a
+lattice centred on the droplet, which keeps the drop mirror-symmetric about its
+vertical axis (every vertical plane through its centre along a lattice axis).
 
 Walls are either dummy particles in layers covering the kernel support below
-and beside the tank (Adami, Hu & Adams 2012) or the paper's single row of
-repulsive boundary particles.
+and beside the tank (Adami, Hu & Adams 2012) or the paper's single row (sheet, in
+3-D) of repulsive boundary particles. The vertical axis is the last one.
 """
 import math
 from dataclasses import dataclass
@@ -18,7 +19,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .grid import make_grid_spec, wrap_into_period
-from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, LatticeKind, SurfaceTensionModel, VelocityField, WallModel
+from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_density, tait_stiffness
 from .physics.kernel import SUPPORT
 from .physics.surface_tension import pair_bulk_pressure, pair_strength
@@ -53,105 +54,145 @@ class Scene:
 
 
 def lattice_points(kind, spacing, lower, upper, anchor):
-    """Lattice points inside the half-open box [lower, upper) for a lattice through `anchor`."""
-    offsets = [(0.0, 0.0)]
-    if kind == LatticeKind.STAGGERED:
-        offsets.append((0.5 * spacing, 0.5 * spacing))
+    """Lattice points inside the half-open box [lower, upper) for a lattice through `anchor`,
+    sorted by the vertical coordinate, then by the others (the last axis first)."""
+    dim = len(lower)
+    offsets = [(0.0,) * dim]
+    if kind.centred:
+        offsets.append((0.5 * spacing,) * dim)
     pts = []
     eps = 1e-9 * spacing
-    for ox, oy in offsets:
-        ax, ay = anchor[0] + ox, anchor[1] + oy
-        i0 = math.ceil((lower[0] - ax - eps) / spacing)
-        i1 = math.ceil((upper[0] - ax - eps) / spacing)
-        j0 = math.ceil((lower[1] - ay - eps) / spacing)
-        j1 = math.ceil((upper[1] - ay - eps) / spacing)
-        xs = ax + spacing * np.arange(i0, i1)
-        ys = ay + spacing * np.arange(j0, j1)
-        gx, gy = np.meshgrid(xs, ys, indexing="xy")
-        pts.append(np.column_stack([gx.ravel(), gy.ravel()]))
+    for offset in offsets:
+        axes = []
+        for a in range(dim):
+            origin = anchor[a] + offset[a]
+            i0 = math.ceil((lower[a] - origin - eps) / spacing)
+            i1 = math.ceil((upper[a] - origin - eps) / spacing)
+            axes.append(origin + spacing * np.arange(i0, i1))
+        grids = np.meshgrid(*axes, indexing="ij")
+        pts.append(np.column_stack([g.ravel() for g in grids]))
     p = np.concatenate(pts)
-    # stable, readable order: by row, then by x
-    return p[np.lexsort((p[:, 0], p[:, 1]))]
+    # stable, readable order: by row (layer), then along the row
+    return p[np.lexsort(tuple(p[:, a] for a in range(dim)))]
 
 
 def block_particles(case, block):
-    """Particles of a rectangular fluid block on the tank-anchored lattice."""
+    """Particles of a rectangular (cuboid) fluid block on the tank-anchored lattice."""
     s = case.lattice.spacing
-    quarter = 0.25 * s if case.lattice.kind == LatticeKind.STAGGERED else 0.5 * s
-    return lattice_points(case.lattice.kind, s, block.lower, block.upper, (quarter, quarter))
+    quarter = 0.25 * s if case.lattice.kind.centred else 0.5 * s
+    return lattice_points(case.lattice.kind, s, block.lower, block.upper, (quarter,) * case.dimension)
 
 
 def droplet_particles(case, droplet):
-    """Particles of a circular droplet on a lattice centred on the droplet."""
+    """Particles of a circular (spherical) droplet on a lattice centred on the droplet."""
     s = case.lattice.spacing
-    cx, cy = droplet.centre
+    c = np.asarray(droplet.centre, float)
     r = droplet.radius
-    if case.lattice.kind == LatticeKind.STAGGERED:
-        anchor = (cx, cy)  # the two sub-lattices swap under reflection about x = cx
+    if case.lattice.kind.centred:
+        anchor = c  # the two sub-lattices swap under reflection through a plane of the centre
     else:
-        anchor = (cx + 0.5 * s, cy + 0.5 * s)  # cell-centred, symmetric about the centre
-    pts = lattice_points(case.lattice.kind, s, (cx - r - s, cy - r - s), (cx + r + s, cy + r + s), anchor)
-    d2 = (pts[:, 0] - cx) ** 2 + (pts[:, 1] - cy) ** 2
+        anchor = c + 0.5 * s  # cell-centred, symmetric about the centre
+    pts = lattice_points(case.lattice.kind, s, c - r - s, c + r + s, anchor)
+    d2 = np.sum((pts - c) ** 2, axis=1)
     return pts[d2 < r * r * (1.0 - 1e-12)]
 
 
-def hydrostatic_block_density(case, y, top):
-    """rho(y) = rho0 (1 + rho0 g (H - y)/B)^(1/gamma) (docs/method.md, "Equation of state")."""
+def hydrostatic_block_density(case, z, top):
+    """rho(z) = rho0 (1 + rho0 g (H - z)/B)^(1/gamma) (docs/method.md, "Equation of state"), z the
+    vertical coordinate."""
     ph = case.physics
     b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
-    return hydrostatic_density(np.maximum(top - y, 0.0), ph.rho0, b, ph.gamma, -ph.gravity[1])
+    return hydrostatic_density(np.maximum(top - z, 0.0), ph.rho0, b, ph.gamma, -ph.gravity[-1])
+
+
+def _wall_axis(length, spacing, layers, periodic):
+    """One horizontal axis of the dummy walls: the coordinates of the columns (the corner
+    columns below 0, the tank's, the corner columns beyond length), their widths, and each
+    column's layer (-1 inside the tank, k for the k-th layer outside)."""
+    n = max(1, round(length / spacing))
+    inside = length / n
+    corner = 0 if periodic else layers  # no corner columns where the side walls are periodic
+    coords = np.concatenate([-(np.arange(corner)[::-1] + 0.5) * spacing, (np.arange(n) + 0.5) * inside,
+                             length + (np.arange(corner) + 0.5) * spacing])
+    widths = np.concatenate([np.full(corner, spacing), np.full(n, inside), np.full(corner, spacing)])
+    layer = np.concatenate([np.arange(corner)[::-1], np.full(n, -1), np.arange(corner)])
+    return coords, widths, layer
+
+
+def _horizontal_columns(axes):
+    """The columns of the walls' horizontal grid, x fastest: positions, areas (widths in 2-D)
+    and ring (the outermost layer a column lies in, -1 inside the tank)."""
+    grids = np.meshgrid(*[a[0] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][0]]
+    widths = np.meshgrid(*[a[1] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][1]]
+    layers = np.meshgrid(*[a[2] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][2]]
+    position = np.column_stack([g.ravel() for g in grids])
+    area = np.prod([w.ravel() for w in widths], axis=0)
+    ring = np.max([k.ravel() for k in layers], axis=0)
+    return position, area, ring
 
 
 def dummy_wall_particles(case):
     """Layers of dummy particles below and beside the tank, covering the support 2h.
 
-    Spacing sqrt(particle area) so wall and fluid number densities match; the
-    tangential spacing is adjusted so that the rows tile each wall exactly.
-    Returns positions, per-particle area, layer count and spacing.
+    Spacing dw = (particle area or volume)^(1/d) so wall and fluid number densities match;
+    the tangential spacing is adjusted so that the rows tile each wall exactly. The floor's
+    layers reach under the corner (edge) columns; the side walls stand on every column of
+    the horizontal grid outside the tank, up to the tank's height.
+    Returns positions, per-particle area (volume), layer count and spacing.
     """
-    dw = math.sqrt(case.particle_area)
+    dim = case.dimension
+    dw = case.particle_area ** (1.0 / dim)
     layers = case.tank.layers or math.ceil(SUPPORT * case.h / dw)
-    W, H = case.tank.width, case.tank.height
-    px, py = case.tank.periodic
-    nx = max(1, round(W / dw))
-    ny = max(1, round(H / dw))
-    sx, sy = W / nx, H / ny
-    pts, area = [np.zeros((0, 2))], [np.zeros(0)]
-    corner = 0 if px else layers  # no corner blocks where the side walls are periodic
-    if not py:
-        # bottom, including the corners: x from -layers*dw to W + layers*dw
-        xs = np.concatenate([-(np.arange(corner)[::-1] + 0.5) * dw, (np.arange(nx) + 0.5) * sx,
-                             W + (np.arange(corner) + 0.5) * dw])
-        ax = np.concatenate([np.full(corner, dw), np.full(nx, sx), np.full(corner, dw)])
-        for k in range(layers):
-            y = -(k + 0.5) * dw
-            pts.append(np.column_stack([xs, np.full_like(xs, y)]))
-            area.append(ax * dw)
-    if not px:
-        # side walls up to the tank height
-        ys = (np.arange(ny) + 0.5) * sy
-        for k in range(layers):
-            for xw in (-(k + 0.5) * dw, W + (k + 0.5) * dw):
-                pts.append(np.column_stack([np.full_like(ys, xw), ys]))
-                area.append(np.full(ny, dw * sy))
-    return np.concatenate(pts), np.concatenate(area), layers, dw
+    lengths = case.tank.lengths
+    periodic = case.tank.periodic
+    H = lengths[-1]
+    axes = [_wall_axis(lengths[a], dw, layers, periodic[a]) for a in range(dim - 1)]
+    columns, column_area, ring = _horizontal_columns(axes)
+    nz = max(1, round(H / dw))
+    sz = H / nz
+    pts, volume = [np.zeros((0, dim))], [np.zeros(0)]
+    if not periodic[-1]:
+        for k in range(layers):  # the floor, corner columns included
+            pts.append(np.column_stack([columns, np.full(len(columns), -(k + 0.5) * dw)]))
+            volume.append(column_area * dw)
+    zs = (np.arange(nz) + 0.5) * sz
+    for k in range(layers):  # the side walls, ring by ring, each column up to the tank height
+        for c in np.flatnonzero(ring == k):
+            pts.append(np.column_stack([np.tile(columns[c], (nz, 1)), zs]))
+            volume.append(np.full(nz, column_area[c] * sz))
+    return np.concatenate(pts), np.concatenate(volume), layers, dw
 
 
 def repulsive_wall_particles(case):
-    """The paper's single row of boundary particles along the bottom and both sides."""
-    W, H = case.tank.width, case.tank.height
+    """The paper's single row of boundary particles along the bottom and the sides (in 3-D, a
+    sheet of them on the floor and on the four side walls)."""
+    dim = case.dimension
+    lengths = case.tank.lengths
+    periodic = case.tank.periodic
+    H = lengths[-1]
     ds = case.tank.repulsive_spacing or 0.5 * case.lattice.spacing
-    nx = max(1, round(W / ds))
+    nodes, edge = [], []
+    for a in range(dim - 1):
+        n = max(1, round(lengths[a] / ds))
+        x = np.linspace(0.0, lengths[a], n + 1)[: n if periodic[a] else n + 1]
+        nodes.append(x)
+        on_wall = np.zeros(len(x), bool) if periodic[a] else (np.isclose(x, 0.0) | np.isclose(x, lengths[a]))
+        edge.append(on_wall)
+    if dim == 3:
+        grids = np.meshgrid(*nodes, indexing="xy")
+        columns = np.column_stack([g.ravel() for g in grids])
+        walls = np.meshgrid(*edge, indexing="xy")
+        on_side = (walls[0] | walls[1]).ravel()
+    else:
+        columns, on_side = nodes[0][:, None], edge[0]
     ny = max(1, round(H / ds))
-    px, py = case.tank.periodic
-    parts = [np.zeros((0, 2))]
-    if not py:
-        xs = np.linspace(0.0, W, nx + 1)[: nx if px else nx + 1]
-        parts.append(np.column_stack([xs, np.zeros(len(xs))]))
-    if not px:
-        ys = np.linspace(0.0, H, ny + 1)[1:]
-        parts += [np.column_stack([np.zeros(ny), ys]), np.column_stack([np.full(ny, W), ys])]
-    return np.concatenate(parts), W / nx
+    parts = [np.zeros((0, dim))]
+    if not periodic[-1]:
+        parts.append(np.column_stack([columns, np.zeros(len(columns))]))
+    zs = np.linspace(0.0, H, ny + 1)[1:]
+    for c in np.flatnonzero(on_side):
+        parts.append(np.column_stack([np.tile(columns[c], (ny, 1)), zs]))
+    return np.concatenate(parts), lengths[0] / max(1, round(lengths[0] / ds))
 
 
 def linear_velocity(v0, gradient, centre, p):
@@ -185,8 +226,8 @@ def block_density(case, block, p):
     without pairwise surface tension). A hydrostatic block does not add the cohesion pressure
     (18 Pa in the paper's pool, against 9.8 kPa at its floor)."""
     ph = case.physics
-    if block.hydrostatic and ph.gravity[1] < 0.0:
-        return hydrostatic_block_density(case, p[:, 1], block.upper[1])
+    if block.hydrostatic and ph.gravity[-1] < 0.0:
+        return hydrostatic_block_density(case, p[:, -1], block.upper[-1])
     if block.velocity_field == VelocityField.TAYLOR_GREEN:
         width = block.upper[0] - block.lower[0]
         return density_at_pressure(case, taylor_green_pressure(block.amplitude, ph.rho0, block.lower, width, p))
@@ -264,7 +305,7 @@ def build_scene(case):
     if case.lattice.perturbation > 0.0:  # a disordered start (stress tests), reproducible by seed
         rng = np.random.default_rng(case.lattice.seed)
         x = x + rng.uniform(-1.0, 1.0, x.shape) * case.lattice.perturbation * case.nearest_spacing
-        for axis, length in enumerate((case.tank.width, case.tank.height)):
+        for axis, length in enumerate(case.tank.lengths):
             if case.tank.periodic[axis]:
                 x[:, axis] = wrap_into_period(x[:, axis], length)
             else:  # never through a wall
@@ -293,7 +334,7 @@ def build_scene(case):
         # the cut-off is the initial gap between the fluid and the wall row, so the
         # starting lattice feels no wall force (docs/method.md, "Walls")
         r0 = 0.5 * case.nearest_spacing
-        depth = max([b.upper[1] - b.lower[1] for b in case.fluids] + [0.0])
+        depth = max([b.upper[-1] - b.lower[-1] for b in case.fluids] + [0.0])
         strength = case.tank.repulsive_strength or 5.0 * case.gravity_magnitude * max(depth, case.tank.height / 2)
     x = np.concatenate([x, xw])
     v = np.concatenate([v, np.zeros_like(xw)])
@@ -302,11 +343,12 @@ def build_scene(case):
     kind = np.concatenate([kind, np.full(len(xw), kw, np.int8)])
 
     support = SUPPORT * h
-    px, py = case.tank.periodic
-    lower = (0.0 if px else -margin - support, 0.0 if py else -margin - support)
+    periodic = tuple(case.tank.periodic)
+    lengths = case.tank.lengths
+    lower = tuple(0.0 if p else -margin - support for p in periodic)
     # the tank is open at the top: splashes may rise above it, up to twice its height,
     # before a particle counts as lost (the run then stops with "left the domain")
-    upper = (case.tank.width if px else case.tank.width + margin + support,
-             case.tank.height if py else 2.0 * case.tank.height + support)
-    grid = make_grid_spec(lower, upper, support, periodic=(px, py))
+    upper = tuple(n if p else n + margin + support for n, p in zip(lengths[:-1], periodic[:-1]))
+    upper += (lengths[-1] if periodic[-1] else 2.0 * lengths[-1] + support,)
+    grid = make_grid_spec(lower, upper, support, periodic=periodic)
     return Scene(x, v, rho, m, kind, layers, dw, r0, strength, grid)

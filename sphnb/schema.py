@@ -88,9 +88,9 @@ KIND_TYPES = {
     "string": "string",
     "choice": "string",  # one of `choices`, read into its enum member
     "speed": 'number or `"auto"`',  # a number, or "auto" (read as None)
-    "vector": "[x, y]",
-    "flags": "[bool, bool]",
-    "matrix": "[[a, b], [c, d]]",
+    "vector": "[x, y] or [x, y, z]",  # one entry per axis; a 2-D default gains a 0 for y in 3-D
+    "flags": "[bool, bool] or [bool, bool, bool]",
+    "matrix": "[[a, b], [c, d]] (3 x 3 in 3-D)",
     "numbers": "array of numbers",  # `range` applies to each element
     "strings": "array of strings",
 }
@@ -133,12 +133,16 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
     "case": (
         Key("name", "string", Derived("file stem"), "run name; names the output directory and run file",
             note="letters, digits, `_`, `.`, `-`"),
-        Key("dimension", "integer", 2, "spatial dimension (3-D is not supported yet)", choices=(2,)),
+        Key("dimension", "integer", 2, "spatial dimension; in 3-D the vertical axis is z, and every vector "
+            "and flag array has three entries", choices=(2, 3)),
         Key("description", "string", "", "free text, shown by `sphnb check`"),
     ),
     "tank": (
-        Key("width", "number", REQUIRED, "tank width (m)", POSITIVE),
-        Key("height", "number", REQUIRED, "tank height (m); the side walls reach this height", POSITIVE),
+        Key("width", "number", REQUIRED, "tank width along x (m)", POSITIVE),
+        Key("depth", "number", Derived("3-D: required"), "tank depth along y (m), 3-D only: the tank is "
+            "[0, width] x [0, depth] x [0, height]", POSITIVE),
+        Key("height", "number", REQUIRED, "tank height along the vertical axis (y in 2-D, z in 3-D) (m); the "
+            "side walls reach this height", POSITIVE),
         Key("wall", "choice", WallModel.DUMMY, "wall model (see below)", choices=tuple(WallModel)),
         Key("layers", "integer", 0, "dummy-wall layers; 0 means ceil(2h / dw)", NON_NEGATIVE),
         Key("repulsive_spacing", "number", 0.0,
@@ -146,7 +150,7 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("repulsive_strength", "number", 0.0,
             "Lennard-Jones strength D (m^2/s^2); 0 means 5 |g| max(deepest block, height/2)", NON_NEGATIVE),
         Key("periodic", "flags", (False, False),
-            "periodic in x and/or y: no wall across that axis, minimum-image neighbours (the period must "
+            "periodic in x and/or y (and z in 3-D): no wall across that axis, minimum-image neighbours (the period must "
             "hold at least 2.5 kernel supports)"),
         Key("free_slip", "boolean", True,
             "dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i (no slip); "
@@ -159,10 +163,12 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             choices=tuple(Outflow)),
     ),
     "lattice": (
-        Key("kind", "choice", LatticeKind.STAGGERED,
-            "`square`: one square lattice; `staggered`: two interleaved square lattices offset by half a "
-            "spacing in x and y", choices=tuple(LatticeKind)),
-        Key("spacing", "number", REQUIRED, "row and column spacing of each square lattice (m)", POSITIVE),
+        Key("kind", "choice", Derived('`"staggered"` (2-D), `"bcc"` (3-D)'),
+            "2-D: `square`, one square lattice; `staggered`, two interleaved square lattices offset by half "
+            "a spacing in x and y. 3-D: `cubic`, one simple cubic lattice; `bcc`, two interleaved cubic "
+            "lattices offset by half a spacing on every axis (body-centred cubic)", choices=tuple(LatticeKind),
+            note="`square`, `staggered` in 2-D; `cubic`, `bcc` in 3-D"),
+        Key("spacing", "number", REQUIRED, "row and column spacing of each square (cubic) lattice (m)", POSITIVE),
         Key("perturbation", "number", 0.0,
             "random displacement of each fluid particle, uniform in +- this fraction of the nearest spacing "
             "per axis (stress tests)", Range(0, 0.5)),
@@ -174,20 +180,22 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("ratio", "number", 1.3, "h = ratio x dx (nearest-neighbour spacing)", SMOOTHING_RATIO),
     ),
     "fluid": (
-        Key("lower", "vector", REQUIRED, "bottom-left corner (m)", note="inside the tank"),
-        Key("upper", "vector", REQUIRED, "top-right corner (m)", note="inside the tank, > lower"),
+        Key("lower", "vector", REQUIRED, "lowest corner (m): a rectangle in 2-D, a cuboid in 3-D",
+            note="inside the tank"),
+        Key("upper", "vector", REQUIRED, "highest corner (m)", note="inside the tank, > lower"),
         Key("velocity", "vector", (0.0, 0.0), "initial velocity (m/s)"),
         Key("hydrostatic", "boolean", True,
             "start at the Tait fluid's equilibrium `rho(y) = rho0 (1 + (gamma-1)/gamma rho0 g (top - y)/B)^(1/(gamma-1))` "
             "when gravity points down; otherwise rho0"),
         Key("velocity_field", "choice", VelocityField.UNIFORM,
             "`linear`: velocity + velocity_gradient (x - block centre); `taylor-green`: u = -A cos kx sin ky, "
-            "v = A sin kx cos ky, k = 2 pi / block width", choices=tuple(VelocityField)),
+            "v = A sin kx cos ky, k = 2 pi / block width (2-D only)", choices=tuple(VelocityField)),
         Key("amplitude", "number", 0.0, "A of the Taylor-Green field (m/s)"),
         Key("velocity_gradient", "matrix", _ZERO_MATRIX, "G of the linear field"),
     ),
     "droplet": (
-        Key("centre", "vector", REQUIRED, "centre (m)", note="whole circle inside the tank"),
+        Key("centre", "vector", REQUIRED, "centre (m) of the circle (2-D) or sphere (3-D)",
+            note="whole body inside the tank"),
         Key("radius", "number", REQUIRED, "radius (m)", POSITIVE, note=">= lattice.spacing"),
         Key("velocity", "vector", (0.0, 0.0), "initial velocity (m/s)"),
         Key("velocity_gradient", "matrix", _ZERO_MATRIX,
@@ -202,12 +210,14 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("name", "string", REQUIRED, "names `gauge.<name>.height`", note=_NAME_RULE),
         Key("x", "number", REQUIRED, "the vertical line whose free-surface height is measured",
             note="0 to `tank.width`"),
+        Key("y", "number", Derived("3-D: required"), "3-D only: the line's y, so it stands at (x, y)",
+            note="0 to `tank.depth`"),
     ),
     "physics": (
         Key("rho0", "number", 1000.0, "reference density (kg/m^3)", POSITIVE),
         Key("gamma", "number", 7.0, "Tait exponent", Range(1, 10)),
         Key("c0", "speed", Derived('`"auto"`'), "reference sound speed (m/s)", POSITIVE),
-        Key("gravity", "vector", (0.0, -9.81), "gravitational acceleration (m/s^2)"),
+        Key("gravity", "vector", (0.0, -9.81), "gravitational acceleration (m/s^2); [0, 0, -9.81] in 3-D"),
         Key("scheme", "choice", Scheme.RIEMANN_RECONSTRUCTED, "pair pressure and velocity (see [Method](#method))",
             choices=(Scheme.RIEMANN_RECONSTRUCTED, Scheme.RIEMANN_LIMITED, Scheme.RIEMANN, Scheme.CLASSIC)),
         Key("alpha", "number", 0.02, "Monaghan artificial viscosity, linear term", Range(0, 5)),
@@ -284,6 +294,19 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
 
 #: sections written as arrays of tables (``[[fluid]]``)
 ARRAY_SECTIONS = frozenset({"fluid", "droplet", "probe", "gauge"})
+
+
+def in_dimension(value: Any, kind: str, dim: int) -> Any:
+    """A vector, flags or matrix default written for 2-D, in `dim` dimensions: the vertical
+    axis stays last, so (0, -9.81) becomes (0, 0, -9.81) and a 2 x 2 matrix gains a zero row
+    and column for y."""
+    if dim == 2 or kind not in ("vector", "flags", "matrix"):
+        return value
+    axes = (0, None, 1)  # where x, y and z of the 3-D value come from in the 2-D one
+    if kind == "matrix":
+        return tuple(tuple(0.0 if a is None or b is None else value[a][b] for b in axes) for a in axes)
+    fill = False if kind == "flags" else 0.0
+    return tuple(fill if a is None else value[a] for a in axes)
 
 
 def key(section: str, name: str) -> Key:

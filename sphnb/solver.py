@@ -17,7 +17,7 @@ import numba as nb
 import numpy as np
 
 from . import __version__
-from .case import load_case, parse_case
+from .case import estimated_counts, load_case, parse_case
 from .diagnostics import bulk_diagnostics, energy_budget, free_surface_flag, surface_length
 from .features import features_for
 from .integrate import (
@@ -33,7 +33,7 @@ from .physics.timestep import capillary_limit, pair_stiffness_limit, viscous_lim
 from .physics.walls import DUMMY_PENETRATION, REPULSIVE_PENETRATION
 from .probes import frame_probe_values
 from .scene import build_scene, case_pair_strength
-from .state import CHECKPOINT_ARRAYS, State, neighbour_capacity
+from .state import CHECKPOINT_ARRAYS, State, bytes_per_particle, neighbour_capacity
 
 # sane density bounds (ratio to rho0) watched every step
 RHO_LOW, RHO_HIGH = 0.7, 1.5
@@ -86,7 +86,7 @@ def time_step_limits(case, fluid_mass, strength):
         "viscous": viscous_limit(h, ph.viscosity / ph.rho0),
         "capillary": capillary_limit(ph.rho0, h, applied_surface_tension(case)),
         "pair stiffness": pair_stiffness_limit(strength, ph.surface_tension_range * h, case.particle_area,
-                                               fluid_mass),
+                                               fluid_mass, case.dimension),
     }
 
 
@@ -104,8 +104,14 @@ def wall_penetration(case, scene):
 
 def control(case, scene, limits):
     """The compiled time loop's settings."""
-    px, py = case.tank.periodic
+    periodic = tuple(case.tank.periodic) + (False,) * (3 - case.dimension)
+    lengths = tuple(case.tank.lengths) + (0.0,) * (3 - case.dimension)
+    vertical = case.dimension - 1
     pen = wall_penetration(case, scene)
+    # fluid must stay above the floor's line and between the side walls' lines, each less the
+    # penetration allowed; no walls across a periodic axis, none above the open top
+    lo = [-math.inf if p or a >= case.dimension else -pen for a, p in enumerate(periodic)]
+    hi = [math.inf if p or a >= vertical else n + pen for a, (n, p) in enumerate(zip(lengths, periodic))]
     return Control(
         cfl=float(case.time.cfl),
         dt_const=float(min(limits["viscous"], limits["capillary"], limits["pair stiffness"], 1e30)),
@@ -113,16 +119,61 @@ def control(case, scene, limits):
         dt_min=float(1e-4 * min(limits.values())),
         rho_low=RHO_LOW,
         rho_high=RHO_HIGH,
-        lo_x=-math.inf if px else -pen,  # no walls across a periodic axis
-        lo_y=-math.inf if py else -pen,
-        lo_z=-math.inf,
-        hi_x=math.inf if px else case.tank.width + pen,
-        hi_y=math.inf,
-        hi_z=math.inf,
-        top=math.inf if py else case.tank.height,  # the side walls end at the tank's top
+        lo_x=lo[0],
+        lo_y=lo[1],
+        lo_z=lo[2],
+        hi_x=hi[0],
+        hi_y=hi[1],
+        hi_z=hi[2],
+        top=math.inf if periodic[vertical] else case.tank.height,  # the side walls end at the tank's top
         shepard_interval=int(case.physics.shepard_interval),
         remove_outflow=case.tank.outflow == Outflow.REMOVE,
     )
+
+
+# beyond the buffers of state.bytes_per_particle, a run holds for a while the scene it was
+# built from and a frame's arrays in id order (x, v, rho, p, m, kind, id, surface): about
+# this many bytes per particle and dimension, plus the interpreter's and numba's own share
+TRANSIENT_BYTES_PER_AXIS = 56
+BASE_BYTES = 250 * 2**20
+
+
+def memory_estimate(case):
+    """About how many bytes a run of `case` holds at its peak, and the counts behind it."""
+    counts = estimated_counts(case)
+    n = counts["fluid"] + counts["wall"]
+    per_particle = bytes_per_particle(case.dimension, features_for(case)) + TRANSIENT_BYTES_PER_AXIS * case.dimension
+    total = n * per_particle + 8 * counts["cells"] + BASE_BYTES
+    return {"bytes": total, "per_particle": per_particle, "particles": n, **counts}
+
+
+def available_memory():
+    """The bytes this machine can still give a process (MemAvailable; the physical memory where
+    /proc/meminfo is missing)."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemAvailable:"):
+                    return int(line.split()[1]) * 1024
+    except OSError:
+        pass
+    try:
+        import os
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (ValueError, OSError, AttributeError):
+        return math.inf
+
+
+def check_memory(case):
+    """Refuse, in one line, a case whose run would not fit in this machine's memory."""
+    need = memory_estimate(case)
+    have = available_memory()
+    if not need["bytes"] <= have:
+        raise ConfigurationError(
+            f"{case.source}: the case needs about {need['bytes'] / 2**30:.3g} GiB ({need['particles']:.3g} particles "
+            f"at {need['per_particle']:.0f} bytes each, {need['cells']:.3g} grid cells) and this machine has "
+            f"{have / 2**30:.3g} GiB available: make the tank smaller or lattice.spacing larger")
+    return need
 
 
 def output_times(case, t_from, t_end):
@@ -239,6 +290,7 @@ class Simulation:
 
     @classmethod
     def from_case(cls, case, out_dir=None):
+        check_memory(case)
         scene = build_scene(case)
         state = State.from_scene(scene)
         out = Path(out_dir) if out_dir else Path(case.output.directory or f"runs/{case.name}")

@@ -79,6 +79,16 @@ def momentum_sums(n, dim, features):
     return np.zeros((n, max(1, columns)))
 
 
+def bytes_per_particle(dim, features):
+    """The bytes a particle's rows take in Particles and Work (what allocate_work makes): the
+    checkpointed arrays (x, v, acc, xsph: dim floats each; rho, m, drho, pid; kind), the
+    half-step state of the predictor-corrector, p, c, the sort's three index arrays and the
+    colour buffer."""
+    checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1
+    half_step = 0 if features.verlet else 8 * dim + 8
+    return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * colour_columns(dim, features.velocity_gradient)
+
+
 def neighbour_capacity(most_per_cell, dim):
     """List slots that hold every neighbour candidate of a particle: the block of cells
     around it times the fullest cell, with room to spare for compression."""

@@ -351,9 +351,50 @@ def test_output_times_after_end(splash_text):
            overrides=["output.times=[1.0, 4.0]"])
 
 
-def test_dimension_3(splash_text):
-    raises(replace(splash_text, 'name = "splash"', 'name = "splash"\ndimension = 3'),
-           r"case\.dimension = 3: 3-D cases are not supported yet")
+def test_dimension_3_needs_a_depth_and_three_entries(splash_text):
+    text = replace(splash_text, 'name = "splash"', 'name = "splash"\ndimension = 3')
+    raises(text, r"missing required key tank\.depth: a 3-D tank")
+    text = replace(replace(text, "height = 2.0", "height = 2.0\ndepth = 2.0"), 'kind = "staggered"', 'kind = "bcc"')
+    raises(text, r"fluid\[0\]\.lower: expected an array of 3 numbers \[x, y, z\] in a 3-D case")
+    raises(splash_text, r"tank\.depth = 1\.0: a 2-D case has no depth", overrides=["tank.depth=1.0"])
+
+
+def test_3d_case_resolves_in_three_dimensions():
+    case = load_case(CONFIGS / "splash3d.toml")
+    assert case.dimension == 3 and case.vertical == 2
+    assert case.tank.lengths == (2.0, 2.0, 2.0)
+    assert case.lattice.kind.label == "bcc"
+    assert case.nearest_spacing == pytest.approx(case.lattice.spacing * math.sqrt(3) / 2)
+    assert case.particle_area == pytest.approx(case.lattice.spacing ** 3 / 2)
+    assert case.physics.gravity == (0.0, 0.0, -9.81)  # the 2-D default, vertical last
+    assert case.fluids[0].velocity == (0.0, 0.0, 0.0) and len(case.droplets[0].velocity_gradient) == 3
+    assert case.tank.periodic == (False, False, False)
+    assert parse_case(case.to_toml()) == case  # the round trip keeps depth and the gauges' y
+    assert [g.line for g in case.gauges] == [(1.0, 1.0), (0.5, 1.0)]
+    # the falling sphere's impact speed: sqrt(2 g (1.84 - 0.16 - 1.0))
+    assert case.reference_speed == pytest.approx(math.sqrt(2 * 9.81 * 0.68), rel=1e-12)
+
+
+@pytest.mark.parametrize("overrides,pattern", [
+    (["lattice.kind=staggered"], r"lattice\.kind = 'staggered' is a 2-D lattice: a 3-D case takes 'bcc' or 'cubic'"),
+    (["droplet.0.centre=[1.0, 1.9, 1.84]"], r"droplet\[0\] lies partly outside the tank: its back y = centre y "
+                                            r"\+ radius = 2\.06 exceeds tank\.depth"),
+    (["droplet.0.centre=[1.0, 1.0, 1.1]"], r"droplet\[0\] overlaps fluid\[0\] \(the sphere reaches down to z = 0\.94"),
+    (["gauge.0.y=3.0"], r"gauge\[0\]\.y = 3\.0 lies outside the tank \(0 to 2 m\)"),
+    (["probe.0.point=[1.0, 2.5, 0.5]"], r"probe\[0\]\.point = \[1\.0, 2\.5, 0\.5\] lies outside the tank"),
+    (["fluid.0.velocity_field=taylor-green"], r"'taylor-green' is a 2-D field"),
+    (["tank.periodic=[true, false]"], r"tank\.periodic: expected \[true\|false, true\|false, true\|false\]"),
+    (["fluid.1.lower=[0.5, 0.5, 0.5]", "fluid.1.upper=[1.5, 1.5, 1.5]"],
+     r"fluid\[1\] overlaps fluid\[0\] \(they share the region \[0\.5, 1\.5\] x \[0\.5, 1\.5\] x \[0\.5, 1\]\)"),
+])
+def test_3d_geometry_errors_name_the_axis(overrides, pattern):
+    raises((CONFIGS / "splash3d.toml").read_text(), pattern, overrides=overrides)
+
+
+def test_2d_case_refuses_3d_lattices_and_gauge_y(splash_text):
+    raises(splash_text, r"lattice\.kind = 'bcc' is a 3-D lattice: a 2-D case takes 'staggered' or 'square'",
+           overrides=["lattice.kind=bcc"])
+    raises(splash_text, r"gauge\[0\]\.y = 1\.0: a 2-D gauge", overrides=["gauge.0.name=g", "gauge.0.x=1.0", "gauge.0.y=1.0"])
 
 
 def test_nan_value(splash_text):
@@ -476,6 +517,8 @@ def test_choices_come_from_the_schema(splash_text, section, spec):
     labels = " or ".join([", ".join(repr(label) for label in spec.labels[:-1]), repr(spec.labels[-1])])
     raises(splash_text, re.escape(f"is not a valid choice: allowed {labels}"), overrides=[f"{path}=bogus"])
     for member in spec.choices:
+        if getattr(member, "dimension", 2) != 2:  # a 3-D lattice: tests for 3-D cases cover it
+            continue
         case = parse_case(splash_text, overrides=[f"{path}={member.label}"])
         assert getattr(RESOLVED[section](case), spec.name) is member
 

@@ -6,10 +6,12 @@ Pairwise (Tartakovsky & Meakin 2005). Each fluid pair closer than the range R ex
 repulsive below R/3 and attractive between R/3 and R. It derives from the potential
     phi(r) = -s (2R/(3 pi)) (1 + sin(3 pi r/(2R))),   F = -phi'(r) e_ij.
 Cutting a body along a line and pulling the halves apart costs -sum phi over the pairs
-across the cut and creates two surfaces, so sigma = -(1/2L) sum_cut phi. Averaged over
-the cut's position and direction on a lattice of number density n,
-    sigma = s (n/4) sum_{j != 0} (|dx_j| + |dy_j|)/2 (-phi(r_j)/s)        (lattice sum)
-and in the continuum limit sigma = 0.04757 s n^2 R^4 (mean field, 2-D).
+across the cut and creates two surfaces, so sigma = -(1/2A) sum_cut phi (A the cut's length
+in 2-D, its area in 3-D). Averaged over the cut's position, and over cuts normal to each
+lattice axis, on a lattice of number density n in d dimensions,
+    sigma = s (n/4) sum_{j != 0} (1/d) sum_a |d_ja| (-phi(r_j)/s)       (lattice sum)
+and in the continuum limit (the lattice sum's integral, n^2/2 int -phi(r) max(r_z, 0) dr)
+    sigma = 0.04757 s n^2 R^4 in 2-D,  sigma = 0.04236 s n^2 R^5 in 3-D   (mean field).
 
 Continuum surface force (Brackbill, Kothe & Zemach 1992, in the SPH form of Morris 2000
 and Adami, Hu & Adams 2010), for one phase with a free surface:
@@ -32,7 +34,8 @@ from ..options import Calibration, LatticeKind
 
 from ..jit import term as jit
 
-MEAN_FIELD_2D = 0.04757
+MEAN_FIELD_2D = 0.04757  # int_0^1 q^2 u(q) dq, u = (2/3pi)(1 + sin(3 pi q/2))
+MEAN_FIELD_3D = 0.04236  # (pi/2) int_0^1 q^3 u(q) dq
 
 # CSF: a normal is valid where |g_i| > NORMAL_THRESHOLD / h
 CSF_NORMAL_THRESHOLD = 0.1
@@ -97,15 +100,22 @@ def unit_potential(r, range_r):
     return np.where(r < range_r, val, 0.0)
 
 
+def _norms(d):
+    """|d| per row (np.hypot in 2-D, as before 3-D existed, so 2-D sums keep their last bit)."""
+    return np.hypot(d[:, 0], d[:, 1]) if d.shape[1] == 2 else np.linalg.norm(d, axis=1)
+
+
 def lattice_offsets(kind, spacing, reach):
-    """Offsets from one particle to all others within `reach` on a 2-D lattice."""
+    """Offsets from one particle to all others within `reach` on the lattice (2-D or 3-D, from
+    the lattice kind)."""
+    dim = kind.dimension
     k = int(math.ceil(reach / spacing)) + 1
-    i, j = np.meshgrid(np.arange(-k, k + 1), np.arange(-k, k + 1), indexing="ij")
-    pts = [np.column_stack([i.ravel(), j.ravel()]) * spacing]
-    if kind == LatticeKind.STAGGERED:
+    grids = np.meshgrid(*[np.arange(-k, k + 1)] * dim, indexing="ij")
+    pts = [np.column_stack([g.ravel() for g in grids]) * spacing]
+    if kind.centred:
         pts.append(pts[0] + 0.5 * spacing)
     p = np.concatenate(pts)
-    r = np.hypot(p[:, 0], p[:, 1])
+    r = _norms(p)
     keep = (r > 1e-12 * spacing) & (r < reach)
     return p[keep]
 
@@ -113,14 +123,16 @@ def lattice_offsets(kind, spacing, reach):
 def sigma_per_strength_lattice(kind, spacing, number_density, range_r):
     """sigma/s from the lattice sum across a flat cut."""
     d = lattice_offsets(kind, spacing, range_r)
-    r = np.hypot(d[:, 0], d[:, 1])
-    lever = 0.5 * (np.abs(d[:, 0]) + np.abs(d[:, 1]))
+    r = _norms(d)
+    lever = np.mean(np.abs(d), axis=1)
     return 0.25 * number_density * float(np.sum(lever * unit_potential(r, range_r)))
 
 
-def sigma_per_strength_mean_field(number_density, range_r):
-    """sigma/s = 0.04757 n^2 R^4 (2-D continuum estimate)."""
+def sigma_per_strength_mean_field(number_density, range_r, dim=2):
+    """sigma/s = 0.04757 n^2 R^4 (2-D) or 0.04236 n^2 R^5 (3-D), the continuum estimate."""
     nr2 = number_density * range_r * range_r  # products overflow to inf, powers raise
+    if dim == 3:
+        return MEAN_FIELD_3D * nr2 * nr2 * range_r
     return MEAN_FIELD_2D * nr2 * nr2
 
 
@@ -131,23 +143,25 @@ def pair_force_values(r, range_r, strength):
 
 
 def pair_bulk_pressure(strength, lattice_kind, spacing, particle_area, range_r):
-    """The pair force's share of the mechanical pressure inside a body on the lattice (2-D):
-    P = (n / 2d) sum_j r_j F(r_j), n = 1 / particle area (the virial; docs/method.md, "Starting
-    at rest in equilibrium"). Negative: the pairs pull the bulk together, and a droplet at rest
-    needs an equation-of-state pressure of sigma / R - P. On the square lattice at h = 1.5 dx,
-    P = -12.1 sigma / R_range at R_range = h and -6.3 sigma / R_range at 2h."""
+    """The pair force's share of the mechanical pressure inside a body on the lattice:
+    P = (n / 2d) sum_j r_j F(r_j), n = 1 / particle area (volume in 3-D) (the virial;
+    docs/method.md, "Starting at rest in equilibrium"). Negative: the pairs pull the bulk
+    together, and a droplet at rest needs an equation-of-state pressure of sigma (d - 1) / R - P.
+    On the 2-D square lattice at h = 1.5 dx, P = -12.1 sigma / R_range at R_range = h and
+    -6.3 sigma / R_range at 2h."""
     d = lattice_offsets(lattice_kind, spacing, range_r)
-    r = np.hypot(d[:, 0], d[:, 1])
-    return float(np.sum(r * pair_force_values(r, range_r, strength))) / (4.0 * particle_area)
+    r = _norms(d)
+    dim = lattice_kind.dimension
+    return float(np.sum(r * pair_force_values(r, range_r, strength))) / (2.0 * dim * particle_area)
 
 
 def pair_strength(sigma, calibration, lattice_kind, spacing, particle_area, range_r):
-    """The pair strength s (force per pair per unit depth in 2-D) that gives sigma."""
+    """The pair strength s (force per pair; per unit depth in 2-D) that gives sigma."""
     if sigma == 0.0:
         return 0.0
     n = 1.0 / particle_area
     if calibration == Calibration.MEAN_FIELD:
-        per_s = sigma_per_strength_mean_field(n, range_r)
+        per_s = sigma_per_strength_mean_field(n, range_r, lattice_kind.dimension)
     else:
         per_s = sigma_per_strength_lattice(lattice_kind, spacing, n, range_r)
     if not per_s > 0.0:

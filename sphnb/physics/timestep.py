@@ -6,6 +6,7 @@ The step is the smallest of
     viscous         0.125 h^2 / nu
     capillary       0.25 sqrt(rho0 h^3 / (2 pi sigma_applied))
     pair stiffness  0.25 sqrt(m / (k N_R)),  k = 3 pi s / (2R),  N_R = pi R^2 / particle area
+                    (4/3 pi R^3 / particle volume in 3-D)
 The first two change every step and are evaluated in compiled code; the others are fixed
 for a run. sigma_applied is the surface tension the force actually applies (for CSF the
 free-surface factor times sigma).
@@ -40,11 +41,14 @@ def capillary_limit(rho0, h, sigma_applied):
     return 0.25 * math.sqrt(rho0 * h * h * h / (2.0 * math.pi * sigma_applied))  # h * h * h: inf, not OverflowError
 
 
-def pair_stiffness_limit(strength, range_r, particle_area, mass):
+def pair_stiffness_limit(strength, range_r, particle_area, mass, dim=2):
     """0.25 sqrt(m / (k N_R)): the steepest pair-force slope k = s 3 pi/(2R) over the N_R
-    pairs in range."""
+    pairs in range (particle_area: the particle's volume in 3-D)."""
     if strength == 0.0:
         return math.inf
     k = strength * 1.5 * math.pi / range_r
-    n_pairs = math.pi * range_r * range_r / particle_area
+    if dim == 3:
+        n_pairs = 4.0 / 3.0 * math.pi * range_r * range_r * range_r / particle_area
+    else:
+        n_pairs = math.pi * range_r * range_r / particle_area
     return 0.25 * math.sqrt(mass / (k * max(n_pairs, 1.0)))
