@@ -381,6 +381,27 @@ def _run_file(value):
     return path
 
 
+def _view_options(command):
+    """--slice, --thickness and --project: the plane in which a 3-D run is drawn (sphnb.plots.make_view
+    checks them against the run, so a bad value gives one line, not click's usage text)."""
+    options = [
+        click.option("--slice", "slice_at", metavar="AXIS=VALUE",
+                     help="3-D runs: draw the particles within THICKNESS/2 of the plane AXIS = VALUE (m, inside "
+                          "the tank), e.g. --slice y=1.0, on the other two axes: x and z for y, y and z for x, "
+                          "x and y (seen from above) for z. Default for a 3-D run without --project: "
+                          "--slice y=DEPTH/2, through the middle of the tank."),
+        click.option("--thickness", metavar="T",
+                     help="Thickness (m) of the --slice slab; default one lattice spacing (the nearest-neighbour "
+                          "distance)."),
+        click.option("--project", metavar="AXIS",
+                     help="3-D runs: draw every particle projected along AXIS (x, y or z) onto the other two, "
+                          "the particle nearest the viewer on top (seen from -y, from +x, or from above)."),
+    ]
+    for option in reversed(options):
+        command = option(command)
+    return command
+
+
 @main.command()
 @click.argument("run_file")
 @click.option("--times", help="Comma-separated times (s); the nearest frames are shown. Default: the case's "
@@ -390,8 +411,12 @@ def _run_file(value):
 @click.option("--columns", type=click.IntRange(1, 12), default=3, show_default=True)
 @click.option("--dpi", type=click.IntRange(30, 600), default=150, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False), help="PNG file (default: RUN_<field>.png).")
-def render(run_file, times, field, columns, dpi, out):
-    """A grid of frames of RUN_FILE, particles coloured by a field."""
+@_view_options
+def render(run_file, times, field, columns, dpi, out, slice_at, thickness, project):
+    """A grid of frames of RUN_FILE, particles coloured by a field.
+
+    A 3-D run is drawn in one plane: a slab (--slice, default y = depth/2) or a projection (--project).
+    """
     from .plots import render as draw
 
     path = _run_file(run_file)
@@ -400,7 +425,8 @@ def render(run_file, times, field, columns, dpi, out):
     except ValueError:
         _fail(f"--times {times!r}: give comma-separated numbers, e.g. --times 0.3,0.6,1.2", EXIT_BAD_INPUT)
     t0 = time.perf_counter()
-    png = _pictures(lambda: draw(path, wanted, field, out, columns, dpi=dpi))
+    png = _pictures(lambda: draw(path, wanted, field, out, columns, dpi=dpi, slice_at=slice_at,
+                                 thickness=thickness, project=project))
     click.echo(f"wrote {png} ({time.perf_counter() - t0:.1f} s)")
 
 
@@ -410,8 +436,12 @@ def render(run_file, times, field, columns, dpi, out):
 @click.option("--fps", type=click.IntRange(1, 120), default=20, show_default=True)
 @click.option("--out", type=click.Path(dir_okay=False), help="run.gif (Pillow) or run.mp4 (needs ffmpeg).")
 @click.option("-q", "--quiet", is_flag=True, help="No progress display.")
-def movie(run_file, field, fps, out, quiet):
-    """An animation of every frame of RUN_FILE."""
+@_view_options
+def movie(run_file, field, fps, out, quiet, slice_at, thickness, project):
+    """An animation of every frame of RUN_FILE.
+
+    A 3-D run is drawn in one plane: a slab (--slice, default y = depth/2) or a projection (--project).
+    """
     from .plots import movie as animate
 
     path = _run_file(run_file)
@@ -421,7 +451,8 @@ def movie(run_file, field, fps, out, quiet):
             click.echo(f"\rframe {k}/{n}", nl=k == n, err=True)
 
     t0 = time.perf_counter()
-    result = _pictures(lambda: animate(path, field, fps, out, progress))
+    result = _pictures(lambda: animate(path, field, fps, out, progress, slice_at=slice_at, thickness=thickness,
+                                       project=project))
     click.echo(f"wrote {result} ({time.perf_counter() - t0:.1f} s)")
 
 

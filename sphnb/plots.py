@@ -5,9 +5,14 @@ picture reads only the HDF5 run file (frames, their attributes, and the case TOM
 stored with the run), so it can be made while a run is still going or long after.
 matplotlib draws them with its non-interactive Agg backend; GIF movies go through
 Pillow (a matplotlib dependency), MP4 needs an ffmpeg binary on the PATH.
+
+A 3-D run is drawn in one plane (a `View`): a slab `|x_axis - value| <= thickness / 2`
+(`slice_at="y=1.0"`, default the tank's middle along y, one lattice spacing thick), or every
+particle projected along one axis (`project="y"`), on the other two axes.
 """
 import csv
 import math
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -87,24 +92,168 @@ def _colour_limits(values, field):
     return float(lo), float(hi)
 
 
-def _draw_panel(ax, frame, values, case, norm, cmap, t, dot):
-    x = frame["x"]
-    order = np.argsort(values, kind="stable") if values.size else slice(None)  # high values on top
-    sc = ax.scatter(x[order, 0], x[order, 1], c=values[order], s=dot, cmap=cmap, norm=norm, linewidths=0,
-                    rasterized=True)
-    w, h = case.tank.width, case.tank.height
-    ax.plot([0, 0, w, w], [h, 0, 0, h], color="k", lw=0.8)  # the open tank
+AXIS_NAMES = ("x", "y", "z")
+
+
+class ViewError(ValueError):
+    """A --slice, --project or --thickness that does not fit the run (a ValueError, so the
+    command line reports it as bad input)."""
+
+
+@dataclass(frozen=True)
+class View:
+    """What a picture shows of a frame: `mode` "plane" (a 2-D run, drawn whole), "slice" (the
+    particles of a 3-D run within `thickness` / 2 of the plane x[axis] = `value`) or "project"
+    (every particle of a 3-D run, projected along `axis`), on the axes `drawn` = (horizontal,
+    vertical): x and z for y, y and z for x, x and y (from above) for z."""
+
+    mode: str = "plane"
+    axis: int = -1
+    value: float = 0.0
+    thickness: float = 0.0
+    drawn: tuple = (0, 1)
+
+    def select(self, x):
+        """Boolean mask of the positions `x` (N, dim) that the picture shows."""
+        if self.mode == "slice":
+            return slab_mask(x, self.axis, self.value, self.thickness)
+        return np.ones(len(x), bool)
+
+    def points(self, x, values):
+        """(horizontal, vertical, values) of the selected particles in drawing order, the last
+        on top: by value, highest on top, in a plane or slab; by depth in a projection, the
+        particle nearest the viewer on top (seen from -y for y, from +x for x, from above for
+        z, so that the drawn axes point right and up)."""
+        if self.mode == "project":
+            depth = x[:, self.axis] if self.axis != 1 else -x[:, self.axis]
+            order = np.argsort(depth, kind="stable")
+        else:
+            order = np.argsort(values, kind="stable") if values.size else slice(None)  # high values on top
+        h, v = self.drawn
+        return x[order, h], x[order, v], values[order]
+
+    def extent(self, case):
+        """(horizontal, vertical) lengths of the tank in the drawn plane."""
+        if self.mode == "plane":
+            return case.tank.width, case.tank.height
+        lengths = case.tank.lengths
+        return lengths[self.drawn[0]], lengths[self.drawn[1]]
+
+    def title(self, t):
+        if self.mode == "slice":
+            return f"t = {t:.4g} s, {AXIS_NAMES[self.axis]} = {self.value:g} \u00b1 {self.thickness / 2:.3g} m"
+        if self.mode == "project":
+            return f"t = {t:.4g} s, projected along {AXIS_NAMES[self.axis]}"
+        return f"t = {t:.4g} s"
+
+    def describe(self):
+        """The option that gives this view, for messages."""
+        if self.mode == "slice":
+            return f"--slice {AXIS_NAMES[self.axis]}={self.value:g}"
+        return f"--project {AXIS_NAMES[self.axis]}" if self.mode == "project" else "the plane"
+
+
+PLANE = View()
+
+
+def slab_mask(x, axis, value, thickness):
+    """The particles of `x` (N, dim) within `thickness` / 2 of the plane x[:, axis] = value."""
+    return np.abs(x[:, axis] - value) <= thickness / 2
+
+
+def _axis_index(name, given, option, example):
+    name = str(name).strip().lower()
+    if name not in AXIS_NAMES:
+        raise ViewError(f"{option} {given}: the axis must be x, y or z, e.g. {option} {example}")
+    return AXIS_NAMES.index(name)
+
+
+def make_view(case, slice_at=None, thickness=None, project=None):
+    """The `View` of `case` that the options ask for. `slice_at` is "AXIS=VALUE" (or (axis,
+    value)), `thickness` metres, `project` an axis name; a 3-D run with none of them is sliced
+    at y = depth / 2. Raises ViewError, naming the option, for what does not fit."""
+    if case.dimension == 2:
+        given = [o for o, v in (("--slice", slice_at), ("--project", project), ("--thickness", thickness))
+                 if v is not None]
+        if given:
+            raise ViewError(f"{case.source}: {', '.join(given)} {'apply' if len(given) > 1 else 'applies'} to "
+                            "3-D runs only; this is a 2-D run, drawn whole: leave "
+                            f"{'them' if len(given) > 1 else 'it'} out")
+        return PLANE
+    if slice_at is not None and project is not None:
+        raise ViewError("--slice and --project exclude each other: give one of them")
+    if project is not None:
+        if thickness is not None:
+            raise ViewError(f"--thickness applies to a --slice; --project {project} draws every particle")
+        axis = _axis_index(project, project, "--project", "y")
+        return View("project", axis, drawn=tuple(a for a in range(3) if a != axis))
+    lengths = case.tank.lengths
+    if slice_at is None:
+        axis, value = 1, lengths[1] / 2
+    else:
+        if isinstance(slice_at, str):
+            given = slice_at
+            name, eq, raw = slice_at.partition("=")
+            if not eq:
+                raise ViewError(f"--slice {given}: give AXIS=VALUE, e.g. --slice y=1.0 (axis x, y or z, "
+                                "value in metres)")
+        else:
+            name, raw = slice_at
+            given = f"{name}={raw}"
+        axis = _axis_index(name, given, "--slice", "y=1.0")
+        try:
+            value = float(raw)
+        except (TypeError, ValueError):
+            raise ViewError(f"--slice {given}: the value must be a number of metres, e.g. "
+                            f"--slice {AXIS_NAMES[axis]}={lengths[axis] / 2:g}") from None
+        if not 0.0 <= value <= lengths[axis]:
+            raise ViewError(f"--slice {given}: {AXIS_NAMES[axis]} must lie in the tank, 0 to {lengths[axis]:g} m")
+    if thickness is None:
+        thick = case.nearest_spacing
+    else:
+        try:
+            thick = float(thickness)
+        except (TypeError, ValueError):
+            thick = math.nan
+        if not (thick > 0.0 and math.isfinite(thick)):
+            raise ViewError(f"--thickness {thickness}: must be a positive, finite number of metres (default one "
+                            f"lattice spacing, {case.nearest_spacing:.4g} m)")
+    return View("slice", axis, value, thick, tuple(a for a in range(3) if a != axis))
+
+
+def _check_not_empty(view, counts, what, frames="the frames drawn"):
+    """A slab that holds no particle in any of the frames drawn is a mistake, not a picture."""
+    if view.mode == "slice" and not any(counts):
+        lo, hi = view.value - view.thickness / 2, view.value + view.thickness / 2
+        raise ViewError(f"{view.describe()}: the slab {lo:.4g} to {hi:.4g} m holds no {what} in {frames}: "
+                        f"move it or give a larger --thickness (now {view.thickness:.4g} m)")
+
+
+def _draw_panel(ax, frame, values, case, norm, cmap, t, dot, view=PLANE):
+    across, up, shown = view.points(frame["x"], values)
+    sc = ax.scatter(across, up, c=shown, s=dot, cmap=cmap, norm=norm, linewidths=0, rasterized=True)
+    w, h = view.extent(case)
+    if view.mode == "plane" or view.drawn[1] == case.vertical:
+        ax.plot([0, 0, w, w], [h, 0, 0, h], color="k", lw=0.8)  # the open tank
+        top = max(h, float(np.max(up)) if len(up) else h)
+    else:  # seen from above: the walls all round
+        ax.plot([0, 0, w, w, 0], [0, h, h, 0, 0], color="k", lw=0.8)
+        top = h
     ax.set_xlim(-0.02 * w, 1.02 * w)
-    top = max(h, float(np.max(x[:, 1])) if len(x) else h)
     ax.set_ylim(-0.02 * h, top + 0.02 * h)
     ax.set_aspect("equal")
-    ax.set_title(f"t = {t:.4g} s", fontsize=8)
+    ax.set_title(view.title(t), fontsize=8)
     ax.tick_params(labelsize=6)
+    if view.mode != "plane":
+        ax.set_xlabel(f"{AXIS_NAMES[view.drawn[0]]} (m)", fontsize=7)
+        ax.set_ylabel(f"{AXIS_NAMES[view.drawn[1]]} (m)", fontsize=7)
     return sc
 
 
-def render(path, times=None, field="speed", out=None, columns=3, fluid_only=True, panel_inches=2.6, dpi=150):
-    """A grid of frames coloured by `field`, one colour bar; returns the PNG path."""
+def render(path, times=None, field="speed", out=None, columns=3, fluid_only=True, panel_inches=2.6, dpi=150,
+           slice_at=None, thickness=None, project=None):
+    """A grid of frames coloured by `field`, one colour bar; returns the PNG path. A 3-D run is
+    drawn as `make_view(case, slice_at, thickness, project)` says (default: sliced at y = depth / 2)."""
     import matplotlib.colors as mcolors
 
     plt = _pyplot()
@@ -112,28 +261,34 @@ def render(path, times=None, field="speed", out=None, columns=3, fluid_only=True
         raise OutputError(f"unknown field {field!r}: choose one of {', '.join(FIELDS)}")
     path = Path(path)
     case = run_case(path)
+    view = make_view(case, slice_at, thickness, project)
     picked = pick_frames(path, times)
     frames = [read_frame(path, name) for name, _ in picked]
     shown = []
     for f in frames:
         keep = f["kind"] == FLUID if fluid_only and field != "kind" else np.ones(len(f["kind"]), bool)
+        if view.mode == "slice":
+            keep &= view.select(f["x"])
         shown.append(({k: v[keep] for k, v in f.items() if k != "attrs"}, field_values(f, field)[keep]))
+    _check_not_empty(view, [len(v) for _, v in shown],
+                     "fluid particle" if fluid_only and field != "kind" else "particle")
     lo, hi = _colour_limits([v for _, v in shown], field)
     norm = mcolors.Normalize(lo, hi)
     cmap = "viridis" if field not in ("kind", "surface") else "coolwarm"
     n = len(frames)
     cols = min(columns, n)
     rows = math.ceil(n / cols)
-    aspect = case.tank.height / case.tank.width
+    across, up = view.extent(case)
+    aspect = up / across
     fig, axes = plt.subplots(rows, cols, figsize=(panel_inches * cols + 0.8, panel_inches * aspect * rows + 0.4),
                              dpi=dpi, squeeze=False, constrained_layout=True)
     # dot area so that neighbouring particles about touch: spacing in points, squared
-    spacing_pts = case.nearest_spacing / case.tank.width * panel_inches * 72 * 0.85
+    spacing_pts = case.nearest_spacing / across * panel_inches * 72 * 0.85
     dot = max(DOT_FILL * spacing_pts ** 2, 0.2)
     sc = None
     for k, ((name, t), (f, values)) in enumerate(zip(picked, shown)):
         ax = axes[k // cols][k % cols]
-        sc = _draw_panel(ax, f, values, case, norm, cmap, t, dot)
+        sc = _draw_panel(ax, f, values, case, norm, cmap, t, dot, view)
     for k in range(n, rows * cols):
         axes[k // cols][k % cols].set_visible(False)
     fig.colorbar(sc, ax=axes, shrink=0.8, label=FIELD_LABELS[field])
@@ -144,8 +299,10 @@ def render(path, times=None, field="speed", out=None, columns=3, fluid_only=True
     return out
 
 
-def movie(path, field="speed", fps=20, out=None, progress=None, dpi=100):
-    """An animation of every frame (GIF through Pillow, MP4 through ffmpeg); returns its path."""
+def movie(path, field="speed", fps=20, out=None, progress=None, dpi=100, slice_at=None, thickness=None,
+          project=None):
+    """An animation of every frame (GIF through Pillow, MP4 through ffmpeg); returns its path. A 3-D
+    run is drawn as in `render`; a slab must hold a fluid particle in one of the sampled frames."""
     import matplotlib.colors as mcolors
     from matplotlib import animation
 
@@ -157,29 +314,39 @@ def movie(path, field="speed", fps=20, out=None, progress=None, dpi=100):
     if out.suffix.lower() == ".mp4" and not animation.FFMpegWriter.isAvailable():
         raise OutputError(f"{out}: MP4 needs the ffmpeg program, which is not on the PATH; write a .gif instead")
     case = run_case(path)
+    view = make_view(case, slice_at, thickness, project)
     frames = list_frames(path)
     if not frames:
         raise OutputError(f"{path}: the run file holds no frames")
     # colour range from a sample of frames, so the colours mean the same all through
     sample = [read_frame(path, frames[i][0]) for i in np.linspace(0, len(frames) - 1, min(8, len(frames))).astype(int)]
-    lo, hi = _colour_limits([field_values(f, field)[f["kind"] == FLUID] for f in sample], field)
+    sampled = [field_values(f, field)[(f["kind"] == FLUID) & view.select(f["x"])] for f in sample]
+    _check_not_empty(view, [len(v) for v in sampled], "fluid particle", f"the {len(sample)} frames sampled")
+    lo, hi = _colour_limits(sampled, field)
     norm = mcolors.Normalize(lo, hi)
-    aspect = case.tank.height / case.tank.width
+    across, up = view.extent(case)
+    aspect = up / across
     fig, ax = plt.subplots(figsize=(5.0, 5.0 * aspect + 0.3), dpi=dpi, constrained_layout=True)
-    spacing_pts = case.nearest_spacing / case.tank.width * 5.0 * 72 * 0.85
+    spacing_pts = case.nearest_spacing / across * 5.0 * 72 * 0.85
     dot = max(DOT_FILL * spacing_pts ** 2, 0.2)
     first = read_frame(path, frames[0][0])
-    fl = first["kind"] == FLUID
+    fl = (first["kind"] == FLUID) & view.select(first["x"])
     sc = _draw_panel(ax, {"x": first["x"][fl]}, field_values(first, field)[fl], case, norm, "viridis",
-                     frames[0][1], dot)
+                     frames[0][1], dot, view)
     fig.colorbar(sc, ax=ax, shrink=0.8, label=FIELD_LABELS[field])
 
     def update(k):
         f = read_frame(path, frames[k][0])
         keep = f["kind"] == FLUID
-        sc.set_offsets(f["x"][keep])
-        sc.set_array(field_values(f, field)[keep])
-        ax.set_title(f"t = {frames[k][1]:.4g} s", fontsize=8)
+        if view.mode == "plane":  # a 2-D run: the positions as stored
+            sc.set_offsets(f["x"][keep])
+            sc.set_array(field_values(f, field)[keep])
+        else:
+            keep &= view.select(f["x"])
+            across, up, values = view.points(f["x"][keep], field_values(f, field)[keep])
+            sc.set_offsets(np.column_stack([across, up]))
+            sc.set_array(values)
+        ax.set_title(view.title(frames[k][1]), fontsize=8)
         if progress is not None:
             progress(k + 1, len(frames))
         return (sc,)
@@ -211,7 +378,7 @@ def plot(path, out=None):
     t = s["t"]
     probe_keys = [k for k in s if k.startswith("probe.") and k.endswith(".p")]
     gauge_keys = [k for k in s if k.startswith("gauge.")]
-    vel_keys = [k for k in s if k.startswith("probe.") and (k.endswith(".u") or k.endswith(".v"))]
+    vel_keys = [k for k in s if k.startswith("probe.") and k[-2:] in (".u", ".v", ".w")]
     panels = 4 + bool(probe_keys) + bool(gauge_keys) + bool(vel_keys)
     fig, axes = plt.subplots(panels, 1, figsize=(6.5, 2.0 * panels), dpi=120, sharex=True, constrained_layout=True)
     ax = axes[0]
