@@ -357,13 +357,21 @@ def make_stepper(dim, periodic, cache=True):
         return nbr
 
     @jit
+    def permute_rows(a, order):
+        """a[k] = a[order[k]] for every row k (once per run: it takes a copy)."""
+        old = a.copy()
+        for k in range(order.shape[0]):
+            for c in range(a.shape[1]):
+                a[k, c] = old[order[k], c]
+
+    @jit
     def copy_into(dst, src):
         for i in range(src.shape[0]):
             dst[i] = src[i]
 
     names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
              "drift_particle", "drift_fluid", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
-             "copy_into"]
+             "copy_into", "permute_rows"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
 
@@ -400,6 +408,7 @@ def make_integrator(passes, cache=True):
     inspect = stepper.inspect
     lists_for = stepper.lists_for
     copy_into = stepper.copy_into
+    permute_rows = stepper.permute_rows
     jit = nb.njit(cache=cache, error_model="numpy")
 
     @jit
@@ -526,6 +535,10 @@ def make_integrator(passes, cache=True):
         bad, most = sort_particles(P, W, g, P.v, P.rho)
         if bad >= 0:
             return bad
+        # the step's sort leaves xsph behind (the step computes it anew before it reads it), but a
+        # resumed state's first drift reads the xsph it was saved with: it follows its particles
+        # here, or a particle that changed cells in the last half step drifts with another's
+        permute_rows(P.xsph, W.order)
         equation_of_state(P, W, prm)
         report[0].capacity = lists_for(W.nbr, most).shape[2]
         return -1

@@ -12,6 +12,7 @@ import numpy as np
 
 from .grid import SIDE, block_schedule
 from .loops import LISTS
+from .options import FLUID
 
 
 class Particles(NamedTuple):
@@ -165,7 +166,14 @@ class State:
                 nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64))
 
     def checkpoint_arrays(self):
-        return self.particles._asdict()
+        """The checkpointed arrays. The rows of xsph that belong to walls hold what the sort left
+        there (no pass writes them, the walls never drift): they are saved as zeros, so that a
+        run and its resumed twin write the same checkpoint."""
+        arrays = self.particles._asdict()
+        xsph = arrays["xsph"].copy()
+        xsph[self.particles.kind != FLUID] = 0.0
+        arrays["xsph"] = xsph
+        return arrays
 
     def in_id_order(self):
         """Permutation that puts rows in id order (for output)."""
