@@ -2,10 +2,14 @@
 
     python benchmarks/splash_convergence.py [--spacings 0.028,0.02,0.014] [--out runs/splash_convergence]
                                             [--set KEY=VALUE ...]
+    python benchmarks/splash_convergence.py --case configs/splash3d.toml --spacings 0.05,0.04 \
+                                            --set time.end=0.8
+    python benchmarks/splash_convergence.py --case configs/splash3d.toml --runs A.h5,B.h5   # analyse only
 
-For each spacing (the staggered lattice's spacing; h = 1.84 x the nearest-neighbour distance,
-as in the paper) it runs the whole case with a frame every 0.01 s and reports, from the
-`impact` gauge (the free-surface height on the droplet's axis):
+For each spacing (of the case's lattice; in 2-D h = 1.84 x the nearest-neighbour distance, as in
+the paper; a 3-D case keeps its own h / dx) it runs the whole case with a frame every 0.01 s (the
+3-D case keeps its own frame times, which are that dense over the crater's first 0.1 s) and
+reports, from the `impact` gauge (the free-surface height on the droplet's axis):
 - the crater depth below the undisturbed level against time, its deepest point and when;
 - the early crater speed (the droplet's lowest particle, 0.01 to 0.08 s after contact)
   against U/2, U the impact speed (Berberovic et al. 2009 measured about U/2 for a drop
@@ -36,7 +40,9 @@ from sphnb.output import list_frames, read_frame  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
 
 
-def overrides_for(spacing, settings):
+def overrides_for(spacing, settings, dimension=2):
+    if dimension == 3:
+        return [f"lattice.spacing={spacing}", "output.checkpoint_interval=0.5"] + list(settings)
     nearest = spacing / math.sqrt(2.0)  # the staggered lattice
     return [f"lattice.spacing={spacing}", f"smoothing.h={1.84 * nearest:.9g}", "output.interval=0.01",
             "output.checkpoint_interval=0.5"] + list(settings)
@@ -45,12 +51,13 @@ def overrides_for(spacing, settings):
 def analyse(path, case, window=(0.01, 0.08)):
     """The crater and jet of a run from its `impact` gauge; the crater speed is fitted to the
     droplet's lowest particle over `window` (s after contact)."""
-    pool_top = case.fluids[0].upper[1]
+    up = case.vertical
+    pool_top = case.fluids[0].upper[up]
     drop = case.droplets[0]
     g = case.gravity_magnitude
-    fall = drop.centre[1] - drop.radius - pool_top
-    t_contact = ref.splash_contact_time(fall, g, -drop.velocity[1])
-    impact = ref.splash_impact_speed(fall, g, -drop.velocity[1])
+    fall = drop.centre[up] - drop.radius - pool_top
+    t_contact = ref.splash_contact_time(fall, g, -drop.velocity[up])
+    impact = ref.splash_impact_speed(fall, g, -drop.velocity[up])
     ts, depth, gap, pen_t, pen_y = [], [], math.inf, [], []
     first = None
     areas = []
@@ -59,7 +66,7 @@ def analyse(path, case, window=(0.01, 0.08)):
         fluid = f["kind"] == FLUID
         if first is None:
             first = f
-            in_drop = fluid & (f["x"][:, 1] > pool_top + 0.5 * case.nearest_spacing)
+            in_drop = fluid & (f["x"][:, up] > pool_top + 0.5 * case.nearest_spacing)
             drop_ids = set(f["id"][in_drop].tolist())
         gap = min(gap, nearest_distance(f["x"][fluid]))
         areas.append(f["attrs"]["fluid_area"])
@@ -68,7 +75,7 @@ def analyse(path, case, window=(0.01, 0.08)):
         if t_contact + window[0] <= t <= t_contact + window[1]:
             mine = np.isin(f["id"], list(drop_ids))
             pen_t.append(t)
-            pen_y.append(float(np.min(f["x"][mine, 1])))
+            pen_y.append(float(np.min(f["x"][mine, up])))
     ts, depth = np.asarray(ts), np.asarray(depth)
     after = ts > t_contact
     k = int(np.nanargmax(np.where(after, depth, -np.inf)))
@@ -99,14 +106,25 @@ def rms_between(a, b, t_from):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--case", default=str(ROOT / "configs" / "splash.toml"))
     ap.add_argument("--spacings", default="0.028,0.02,0.014")
+    ap.add_argument("--runs", help="comma-separated run files (one per spacing, in order) to analyse instead of running")
     ap.add_argument("--out", default="runs/splash_convergence")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case override for every run")
     a = ap.parse_args()
     out = Path(a.out)
     rows = []
-    for s in [float(v) for v in a.spacings.split(",")]:
-        case = load_case(ROOT / "configs" / "splash.toml", overrides=overrides_for(s, a.set))
+    dimension = load_case(a.case).dimension
+    given = a.runs.split(",") if a.runs else []
+    for k, s in enumerate(float(v) for v in a.spacings.split(",")):
+        case = load_case(a.case, overrides=overrides_for(s, a.set, dimension))
+        if given:
+            row = {"spacing": s, "n_particles": len(read_frame(given[k], 0)["x"]), "steps": list_frames(given[k])[-1][2],
+                   "wall_s": math.nan, "status": "ok", "run": given[k]}
+            row.update(analyse(given[k], case))
+            rows.append(row)
+            print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
+            continue
         warm = Simulation.from_case(case, out_dir=out / f"warm-{s:g}")
         warm.run(t_end=1e-9, overwrite=True)  # compile (or load) first: the wall time is the run's
         sim = Simulation.from_case(case, out_dir=out / f"dx={s:g}")

@@ -9,6 +9,9 @@
                                                          # cost exponent, features on and off
     python benchmarks/throughput.py --against aaf0e54    # whole steps of this tree against a
                                                          # git revision, interleaved
+    python benchmarks/throughput.py --dimensions         # the 2-D and 3-D splashes side by side: cost
+                                                         # per neighbour interaction, bytes per particle,
+                                                         # and a million 3-D particles stepping
 
 Prints a Markdown table and writes JSON (default benchmarks/results/throughput.json).
 Timings are medians of repeated calls on a state advanced past the start-up, so
@@ -341,6 +344,62 @@ def scaling(a):
     print(f"JSON: {a.json}")
 
 
+# the 3-D splash at the spacing that gives about a million particles (805 thousand fluid,
+# 225 thousand wall): it must fit and step on a workstation
+MILLION_3D_SPACING = 0.0215
+DIMENSION_CASES = [
+    ("2-D splash (paper)", "configs/splash.toml", [], 0.45, 0),
+    ("3-D splash", "configs/splash3d.toml", [], 0.45, 0),
+    ("3-D splash, a million particles", "configs/splash3d.toml", [f"lattice.spacing={MILLION_3D_SPACING}"], 0.0, 5),
+]
+
+
+def interactions_per_step(r):
+    """Fluid particle-neighbour pairs a step visits (each fluid particle's neighbours, per pass)."""
+    return r["n_fluid"] * r["neighbours_per_fluid_particle"]
+
+
+def dimensions(a):
+    """The 2-D and 3-D splashes, one fresh process each (so each peak RSS is its own): time per
+    step, particle-steps per second and the cost per neighbour interaction (a step's time over
+    its fluid particles' neighbours), and memory per particle; then a million 3-D particles."""
+    rows = []
+    with tempfile.TemporaryDirectory() as tmp:
+        for label, case, overrides, warm, warm_steps in DIMENSION_CASES:
+            out = Path(tmp) / f"{len(rows)}.json"
+            big = warm == 0.0
+            cmd = [sys.executable, __file__, "--case", str(ROOT / case), "--warm", str(warm), "--warm-steps",
+                   str(warm_steps), "--steps", str(5 if big else a.steps), "--threads", a.threads, "--repeat",
+                   "2" if big else str(a.repeat), "--no-compile", "--json", str(out)]
+            for o in overrides:
+                cmd += ["--set", o]
+            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+            r = json.loads(out.read_text())
+            for run in r["runs"]:
+                wall_per_step = run["ms_per_step"] * 1e-3
+                rows.append({"case": label, "n_particles": r["n_particles"], "n_fluid": r["n_fluid"],
+                             "neighbours": r["neighbours_per_fluid_particle"], "threads": run["threads"],
+                             "steps": run["steps"], "ms_per_step": run["ms_per_step"],
+                             "particle_steps_per_s": run["particle_steps_per_s"],
+                             "ns_per_interaction": 1e9 * wall_per_step / interactions_per_step(r),
+                             "bytes_per_particle": r["memory"]["state_and_buffers_bytes_per_particle"],
+                             "peak_rss_mib": r["memory"]["peak_rss_mib"], "phases_ms": run["phases_ms"]})
+            print(f"  measured {label}: {r['n_particles']} particles", file=sys.stderr)
+    print(f"the splash in 2-D and 3-D, timed after the impact (the million: from the lattice); {os.cpu_count()} CPUs")
+    print()
+    print("| case | particles (fluid) | neighbours per fluid particle | threads | ms per step |"
+          " M particle-steps/s | ns per neighbour interaction | vs 2-D | bytes per particle | peak RSS (MiB) |")
+    print("|---|---|---|---|---|---|---|---|---|---|")
+    for r in rows:
+        base = next(b for b in rows if b["threads"] == r["threads"])["ns_per_interaction"]
+        print(f"| {r['case']} | {r['n_particles']} ({r['n_fluid']}) | {r['neighbours']:.1f} | {r['threads']} |"
+              f" {r['ms_per_step']:.1f} | {r['particle_steps_per_s'] / 1e6:.3f} | {r['ns_per_interaction']:.2f} |"
+              f" {r['ns_per_interaction'] / base:.2f} | {r['bytes_per_particle']:.0f} | {r['peak_rss_mib']:.0f} |")
+    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.json).write_text(json.dumps({"rows": rows, "cpus": os.cpu_count()}, indent=2))
+    print(f"JSON: {a.json}")
+
+
 def gather_against_once(a):
     """Each of Verlet's pair passes in its two forms, the gather pass (every particle sums its
     neighbours) and the each-pair-once pass, on the running case: best of interleaved calls at
@@ -459,6 +518,8 @@ def main():
                     help="cost per particle-step and memory from 10 thousand to 1 million particles")
     ap.add_argument("--gather-against-once", action="store_true",
                     help="each pair pass of the Verlet step as a gather pass and as an each-pair-once pass")
+    ap.add_argument("--dimensions", action="store_true",
+                    help="the 2-D and 3-D splashes: cost per neighbour interaction, memory, a million 3-D particles")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case-file override")
     ap.add_argument("--warm-steps", type=int, default=0, help="steps more after --warm, before timing")
     ap.add_argument("--steps", type=int, default=300, help="steps timed per thread count")
@@ -473,7 +534,8 @@ def main():
     if a.json is None:
         a.json = str(ROOT / "benchmarks/results" / ("suite.json" if a.suite else "scaling.json" if a.scaling else
                                                      "gather_against_once.json" if a.gather_against_once else
-                                                     "against.json" if a.against else "throughput.json"))
+                                                     "against.json" if a.against else
+                                                     "dimensions.json" if a.dimensions else "throughput.json"))
     if a.against:
         return compare_against(a)
     if a.suite:
@@ -482,6 +544,8 @@ def main():
         return scaling(a)
     if a.gather_against_once:
         return gather_against_once(a)
+    if a.dimensions:
+        return dimensions(a)
 
     case = load_case(a.case, overrides=a.set)
     result = {"case": a.case, "machine": platform.processor() or platform.machine(), "cpus": os.cpu_count(),

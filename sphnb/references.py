@@ -38,9 +38,11 @@ def taylor_green_velocity(x, t, amplitude, reynolds, length=1.0):
     return f * np.column_stack([-np.cos(k * x[:, 0]) * np.sin(k * x[:, 1]), np.sin(k * x[:, 0]) * np.cos(k * x[:, 1])])
 
 
-def droplet_mode_period(n, sigma, rho, radius):
-    """Period of mode n of a 2-D inviscid droplet: omega^2 = n (n^2 - 1) sigma / (rho R^3)."""
-    return 2.0 * math.pi / math.sqrt(n * (n * n - 1) * sigma / (rho * radius ** 3))
+def droplet_mode_period(n, sigma, rho, radius, dim=2):
+    """Period of mode n of an inviscid droplet: omega^2 = n (n^2 - 1) sigma / (rho R^3) in 2-D,
+    n (n - 1) (n + 2) sigma / (rho R^3) for a sphere (Rayleigh 1879, Lamb's Hydrodynamics)."""
+    factor = n * (n - 1) * (n + 2) if dim == 3 else n * (n * n - 1)
+    return 2.0 * math.pi / math.sqrt(factor * sigma / (rho * radius ** 3))
 
 
 def splash_contact_time(gap=0.68, g=G, speed=0.0):

@@ -561,7 +561,7 @@ class Simulation:
         return f"{cause}: {kind} particle id {int(s.pid[row])} at x = ({pos}) m, v = ({vel}) m/s"
 
     def energy_scale(self):
-        """The energy that can turn into motion (J/m): kinetic, potential above the lowest fluid
+        """The energy that can turn into motion (J/m in 2-D, J in 3-D): kinetic, potential above the lowest fluid
         particle and, with surface tension, sigma times the free-surface length."""
         s, prm = self.state, self.prm
         f = s.kind == FLUID
@@ -592,7 +592,7 @@ class Simulation:
             f = np.flatnonzero(s.kind == FLUID)
             fastest = int(f[np.argmax(np.einsum("ij,ij->i", s.v[f], s.v[f]))])
             cause = (f"total energy grew by {100 * (e - e0) / scale:.1f} % of the energy that drives the flow "
-                     f"({e0:.6g} -> {e:.6g} J/m), an instability; fastest")
+                     f"({e0:.6g} -> {e:.6g} {'J/m' if self.case.dimension == 2 else 'J'}), an instability; fastest")
             where = f"step {s.step}, t = {s.t:.6g} s"
             keep = f"; last good checkpoint: {self.checkpoint_path}" if self.checkpoint_path.exists() else ""
             raise SimulationError(f"run stopped at {where}: {self._particle_text(cause, fastest)}{keep}; "

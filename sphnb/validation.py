@@ -74,25 +74,36 @@ def _fluid(f):
 # ------------------------------------------------------------------ metrics, one per case
 
 
+def _inside(x, lengths, margin):
+    """Rows of x at least `margin` from every side wall (the first dim - 1 axes)."""
+    keep = np.ones(len(x), bool)
+    for a, n in enumerate(lengths[:-1]):
+        keep &= (x[:, a] > margin) & (x[:, a] < n - margin)
+    return keep
+
+
 def hydrostatic_metrics(path, case):
-    """Interior pressure error against rho0 g (H - y), H from the fluid area."""
+    """Interior pressure error against rho0 g (H - z), H from the fluid area (volume in 3-D),
+    z the vertical coordinate."""
     t, f = list(frames(path))[-1]
     fl = _fluid(f)
     x, p = f["x"][fl], f["p"][fl]
-    depth = float(np.sum(f["m"][fl] / f["rho"][fl])) / case.tank.width
+    up = case.vertical
+    lengths = case.tank.lengths
+    depth = float(np.sum(f["m"][fl] / f["rho"][fl])) / math.prod(lengths[:-1])
     scale = case.physics.rho0 * G * depth
     h = case.h
-    interior = (x[:, 1] < depth - 2 * h) & (x[:, 0] > 2 * h) & (x[:, 0] < case.tank.width - 2 * h)
-    diff = (p[interior] - case.physics.rho0 * G * (depth - x[interior, 1])) / scale
+    interior = (x[:, up] < depth - 2 * h) & _inside(x, lengths, 2 * h)
+    diff = (p[interior] - case.physics.rho0 * G * (depth - x[interior, up])) / scale
     err = np.abs(diff)
     # rho0 g (H - y) is the pressure of an incompressible pool; the Tait fluid is denser below,
     # so its own equilibrium pressure is larger by up to g H / (2 c0^2) of rho0 g H (0.5 % at the
     # bottom of this tank at c0 = 31 m/s): the error against that profile is what converges
     ph = case.physics
     b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
-    exact = tait_pressure(hydrostatic_density(depth - x[interior, 1], ph.rho0, b, ph.gamma, G), ph.rho0, b, ph.gamma)
+    exact = tait_pressure(hydrostatic_density(depth - x[interior, up], ph.rho0, b, ph.gamma, G), ph.rho0, b, ph.gamma)
     diff_exact = (p[interior] - ph.background_pressure - exact) / scale
-    outside = np.count_nonzero((x[:, 0] < 0) | (x[:, 0] > case.tank.width) | (x[:, 1] < 0))
+    outside = np.count_nonzero(~_inside(x, lengths, 0.0) | (x[:, up] < 0))
     # the noise: the spread of p - rho0 g (H - y) over the interior, apart from its mean offset
     return {"pressure_error_mean": float(np.mean(err)), "pressure_error_max": float(np.max(err)),
             "pressure_bias": float(np.mean(diff)), "pressure_noise": float(np.std(diff)),
@@ -106,14 +117,15 @@ def dam_break_metrics(path, case):
     block = case.fluids[0]
     a = block.upper[0] - block.lower[0]
     dx = case.nearest_spacing
+    up = case.vertical
     ts, fronts, heights, gap = [], [], [], math.inf
     for t, f in frames(path):
         x = f["x"][_fluid(f)]
         gap = min(gap, nearest_distance(x))
-        bottom = x[:, 1] < max(2 * dx, 0.05 * a)  # the surge tongue along the floor
+        bottom = x[:, up] < max(2 * dx, 0.05 * a)  # the surge tongue along the floor
         fronts.append(x[bottom, 0].max() if np.any(bottom) else 0.0)
         wall = x[:, 0] < max(2 * dx, 0.05 * a)
-        heights.append(x[wall, 1].max() + 0.5 * dx if np.any(wall) else 0.0)
+        heights.append(x[wall, up].max() + 0.5 * dx if np.any(wall) else 0.0)
         ts.append(t)
     ts, fronts, heights = map(np.asarray, (ts, fronts, heights))
     T = ts * math.sqrt(2 * G / a)
@@ -137,6 +149,17 @@ def dam_break_metrics(path, case):
             "height_rms": rms_h, "front_best_delay_T": float(delays[best]),
             "front_rms_relative_delayed": float(fits[best]) / span, "min_gap_over_dx": gap / dx,
             "front_T": T.tolist(), "front_Z": Z.tolist()}
+
+
+def front_difference(a, b):
+    """(RMS, largest difference) of two dam-break fronts (dam_break_metrics records): b's front
+    x/a minus a's at the experiment's times up to T = 3 (both interpolated), the RMS relative to
+    the data's range as dam_break_metrics measures against the data, the largest in x/a."""
+    times = ref.MARTIN_MOYCE_FRONT_T[ref.MARTIN_MOYCE_FRONT_T <= min(3.0, a["front_T"][-1], b["front_T"][-1])]
+    za = np.interp(times, a["front_T"], a["front_Z"])
+    zb = np.interp(times, b["front_T"], b["front_Z"])
+    span = float(ref.MARTIN_MOYCE_FRONT_Z.max() - ref.MARTIN_MOYCE_FRONT_Z.min())
+    return float(np.sqrt(np.mean((zb - za) ** 2))) / span, float(np.max(np.abs(zb - za)))
 
 
 def taylor_green_metrics(path, case):
@@ -189,7 +212,8 @@ def pair_virial_pressure(f, mask, case, strength):
 
 
 def laplace_metrics(path, case):
-    """sigma recovered from the pressure jump dp = sigma / R (2-D) and the spurious speed.
+    """sigma recovered from the pressure jump dp = (d - 1) sigma / R (sigma / R in 2-D, 2 sigma / R
+    in 3-D) and the spurious speed.
 
     dp is the droplet's core pressure less that of the flat slab (the case's fluid block, if it
     has one; else 0), both averaged over the frames of the second half of the run: the Laplace
@@ -201,19 +225,21 @@ def laplace_metrics(path, case):
 
     drop = case.droplets[0]
     radius = drop.radius
+    up = case.vertical
+    curvature = (case.dimension - 1) / radius  # of the sphere (circle): dp = sigma curvature
     slab = case.fluids[0] if case.fluids else None
-    split = 0.5 * (slab.upper[1] + drop.centre[1] - radius) if slab is not None else -math.inf
+    split = 0.5 * (slab.upper[up] + drop.centre[up] - radius) if slab is not None else -math.inf
 
     def cores(f):
         """The droplet's core (within R/2 of its centroid) and the slab's middle half."""
         fl = _fluid(f)
-        in_drop = fl & (f["x"][:, 1] > split)
+        in_drop = fl & (f["x"][:, up] > split)
         c = _droplet_centroid(f, in_drop)
         core = in_drop & (np.linalg.norm(f["x"] - c, axis=1) < 0.5 * radius)
         if slab is None:
             return core, None
-        mid, half = 0.5 * (slab.lower[1] + slab.upper[1]), 0.25 * (slab.upper[1] - slab.lower[1])
-        return core, fl & (f["x"][:, 1] < split) & (np.abs(f["x"][:, 1] - mid) < half)
+        mid, half = 0.5 * (slab.lower[up] + slab.upper[up]), 0.25 * (slab.upper[up] - slab.lower[up])
+        return core, fl & (f["x"][:, up] < split) & (np.abs(f["x"][:, up] - mid) < half)
 
     def mean_p(f, mask):
         return float(np.mean(f["p"][mask])) if np.any(mask) else math.nan
@@ -226,7 +252,9 @@ def laplace_metrics(path, case):
             core, flat = cores(f)
             drop_p.append(mean_p(f, core))
             slab_p.append(0.0 if flat is None else mean_p(f, flat))
-    dps = [a - b for a, b in zip(drop_p, slab_p)]
+    # a frame whose droplet core is empty (a droplet that broke up or drifted through a periodic
+    # side) has no core pressure: it is left out, and `core_frames` says how many frames counted
+    dps = [a - b for a, b in zip(drop_p, slab_p) if math.isfinite(a - b)]
     t, f = all_frames[-1]
     fl = _fluid(f)
     core, _ = cores(f)
@@ -237,9 +265,11 @@ def laplace_metrics(path, case):
         dp_virial = p_eos + float(np.mean(pair_virial_pressure(f, core, case, strength)))
     sigma = case.physics.surface_tension
     dp = float(np.mean(dps)) if dps else math.nan
-    return {"sigma_recovered": dp * radius, "sigma_error": abs(dp * radius / sigma - 1.0),
-            "sigma_virial": dp_virial * radius, "eos_pressure": p_eos,
-            "core_pressure_mean": float(np.mean(drop_p)) if drop_p else math.nan,
+    finite = [p for p in drop_p if math.isfinite(p)]
+    return {"sigma_recovered": dp / curvature, "sigma_error": abs(dp / curvature / sigma - 1.0),
+            "sigma_virial": dp_virial / curvature, "eos_pressure": p_eos,
+            "core_pressure_mean": float(np.mean(finite)) if finite else math.nan,
+            "core_frames": len(dps), "frames_averaged": len(drop_p),
             "flat_pressure_mean": float(np.mean(slab_p)) if slab_p else math.nan,
             "spurious_speed": float(np.max(np.linalg.norm(f["v"][fl], axis=1))),
             "capillary_speed": math.sqrt(sigma / (case.physics.rho0 * radius)),
@@ -258,7 +288,8 @@ def oscillation_metrics(path, case):
     ts, ss = np.asarray(ts), np.asarray(ss)
     ss = ss - ss[0]  # the lattice's own anisotropy is not deformation
     drop = case.droplets[0]
-    theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius)
+    theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius,
+                                     case.dimension)
     out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist()}
     fit = fit_damped_oscillation(ts, ss, 2.0 * math.pi / theory)
     out.update(fit)
@@ -352,11 +383,12 @@ def splash_metrics(path, case):
     """Free fall before contact, early crater penetration speed, mass, area and energy."""
     all_frames = list(frames(path))
     f0 = all_frames[0][1]
-    drop = (f0["kind"] == FLUID) & (f0["x"][:, 1] > case.fluids[0].upper[1] + 0.5 * case.nearest_spacing)
-    y0 = case.droplets[0].centre[1]
-    v0 = -case.droplets[0].velocity[1]  # downwards
+    up = case.vertical
+    drop = (f0["kind"] == FLUID) & (f0["x"][:, up] > case.fluids[0].upper[up] + 0.5 * case.nearest_spacing)
+    y0 = case.droplets[0].centre[up]
+    v0 = -case.droplets[0].velocity[up]  # downwards
     g = case.gravity_magnitude
-    gap = y0 - case.droplets[0].radius - case.fluids[0].upper[1]
+    gap = y0 - case.droplets[0].radius - case.fluids[0].upper[up]
     t_contact = ref.splash_contact_time(gap, g, v0)
     impact = ref.splash_impact_speed(gap, g, v0)
     fall_err, pen_t, pen_y = 0.0, [], []
@@ -365,11 +397,11 @@ def splash_metrics(path, case):
     for t, f in all_frames:
         gap = min(gap, nearest_distance(f["x"][_fluid(f)]))
         if t < t_contact - 0.02:
-            yc = _droplet_centroid(f, drop)[1]
+            yc = _droplet_centroid(f, drop)[up]
             fall_err = max(fall_err, abs(yc - (y0 - v0 * t - 0.5 * g * t * t)))
         if t_contact + 0.01 <= t <= t_contact + 0.08:
             pen_t.append(t)
-            pen_y.append(float(np.min(f["x"][drop, 1])))
+            pen_y.append(float(np.min(f["x"][drop, up])))
         a = f["attrs"]
         mass_drift = max(mass_drift, abs(a["mass"] / a0["mass"] - 1.0))
         area_drift = max(area_drift, abs(a["fluid_area"] / a0["fluid_area"] - 1.0))
@@ -444,6 +476,32 @@ CASES = {
         description="|b / b_exact - 1| at A t = 0.8, b the semi-major axis (Monaghan 1994)",
         extra=("kinetic_energy_loss", "area_error_end", "centre_pressure_error", "centre_pressure_ringing",
                "min_gap_over_dx")),
+    "hydrostatic_3d": ValidationCase(
+        "hydrostatic_3d", "validation/hydrostatic3d.toml", hydrostatic_metrics, "pressure_error_mean", 0.01,
+        _res([0.05, 0.025]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        description="3-D cube tank: interior |p - rho0 g (H-z)| / (rho0 g H), mean",
+        extra=("pressure_noise", "pressure_error_mean_tait", "max_speed_end")),
+    "dam_break_slab_3d": ValidationCase(
+        "dam_break_slab_3d", "validation/dam_break_slab3d.toml", dam_break_metrics, "front_rms_relative", 0.04,
+        _res([0.025, 0.0125]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        description="3-D slab, periodic across: RMS of x/a against Martin & Moyce up to T = 3, / data range",
+        extra=("front_best_delay_T", "height_rms", "min_gap_over_dx")),
+    "dam_break_column_3d": ValidationCase(
+        "dam_break_column_3d", "validation/dam_break_column3d.toml", dam_break_metrics, "front_rms_relative",
+        math.nan, _res([0.025, 0.0125]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        description="3-D square column spreading in x and y: its x front against Martin & Moyce's 2-D column",
+        extra=("height_rms", "min_gap_over_dx")),
+    "laplace_3d": ValidationCase(
+        "laplace_3d", "validation/laplace3d.toml", laplace_metrics, "sigma_error", 0.03,
+        _res([0.03, 0.02]),  # R/dx = 5, 7.5
+        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        description="3-D: |sigma from (dp_droplet - dp_flat) R / (2 sigma) - 1|",
+        extra=("spurious_speed", "sigma_virial")),
+    "oscillating_droplet_3d": ValidationCase(
+        "oscillating_droplet_3d", "validation/oscillating_droplet3d.toml", oscillation_metrics, "period_error", 0.05,
+        _res([0.0125, 0.01]),  # R/dx = 8, 10
+        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        description="3-D: |T / T_theory - 1| for mode 2, omega^2 = 8 sigma / (rho R^3)"),
     "splash": ValidationCase(
         "splash", "splash.toml", splash_metrics, "penetration_error", math.nan,
         [(f"dx={s:g}", s, [f"lattice.spacing={s}", "smoothing.ratio=1.84", "output.times=[]",

@@ -249,3 +249,56 @@ def test_3d_hydrostatic_cube_tank_pressure_within_one_percent(tmp_path):
     assert m["pressure_error_mean"] < 0.01
     assert m["penetrations"] == 0
     assert m["max_speed_end"] < 0.05
+
+
+def test_3d_repulsive_sheets_line_the_floor_and_the_four_sides():
+    """tank.wall = "repulsive" in 3-D: one sheet of boundary particles on z = 0 and on each side
+    wall, none inside the tank, at the row spacing, the corners and edges shared."""
+    from sphnb.options import REPULSIVE_WALL
+
+    case = case_from("validation/hydrostatic3d", "tank.wall=repulsive")
+    scene = build_scene(case)
+    xw = scene.x[scene.kind == REPULSIVE_WALL]
+    lengths = np.array(case.tank.lengths)
+    on_face = np.isclose(xw[:, :2], 0.0) | np.isclose(xw[:, :2], lengths[:2])
+    assert np.all(np.any(on_face, axis=1) | np.isclose(xw[:, 2], 0.0))
+    ds = 0.5 * case.lattice.spacing
+    n = [round(length / ds) for length in lengths]
+    floor = (n[0] + 1) * (n[1] + 1)
+    sides = (2 * (n[0] + 1) + 2 * (n[1] - 1)) * n[2]
+    assert len(xw) == floor + sides
+    assert len(set(map(tuple, np.round(xw / 1e-9).astype(np.int64)))) == len(xw)  # no particle twice
+
+
+def test_3d_slab_dam_break_follows_the_2d_front(tmp_path):
+    """The Martin & Moyce column as a slab, periodic across a 0.2 m channel, at a / dx = 10 to
+    T = 3: its front follows the 2-D column's at the same spacing within 1 % of the data's range
+    (RMS at the experiment's times up to T = 3; measured 0.65 % to T = 3.99)."""
+    from sphnb.validation import dam_break_metrics, front_difference
+
+    fronts = []
+    for config in ("validation/dam_break", "validation/dam_break_slab3d"):
+        case = case_from(config, "lattice.spacing=0.025", "time.end=0.34", "output.interval=0.01")
+        sim = Simulation.from_case(case, out_dir=tmp_path / config.split("/")[-1])
+        sim.run()
+        fronts.append(dam_break_metrics(sim.run_path, case))
+    rms, largest = front_difference(*fronts)
+    assert rms < 0.01, (rms, largest)
+    assert fronts[1]["front_rms_relative"] < 0.1  # against the experiment: 7.8 % (2-D: 7.1 %)
+
+
+def test_3d_csf_laplace_jump_is_two_sigma_over_r_coarse(tmp_path):
+    """A spherical CSF droplet at rest (R = 0.1 m, R/dx = 5) over a flat slab in a periodic box:
+    the core pressure exceeds the slab's by 2 sigma / R, not the circle's sigma / R (measured
+    error 13.5 % at R/dx = 5 and 7.5 % at 7.5 on the validation case), and the droplet stays
+    nearly at rest (spurious speed below the capillary speed sqrt(sigma / (rho R)))."""
+    from sphnb.validation import laplace_metrics
+
+    case = case_from("validation/laplace3d", "lattice.spacing=0.02", "tank.width=0.32", "tank.depth=0.32",
+                     "tank.height=0.45", "fluid.0.upper=[0.32, 0.32, 0.1]", "droplet.0.centre=[0.16, 0.16, 0.25]",
+                     "droplet.0.radius=0.1", "time.end=1.0")
+    sim = Simulation.from_case(case, out_dir=tmp_path)
+    sim.run()
+    m = laplace_metrics(sim.run_path, case)
+    assert m["sigma_error"] < 0.25, m
+    assert m["spurious_speed"] < m["capillary_speed"], m
