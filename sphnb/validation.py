@@ -47,6 +47,9 @@ SCHEMES = {
     "riemann": ["physics.scheme=riemann"],
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }
+# the two surface-tension models, for the capillary cases
+SURFACE_TENSION_MODELS = {"pairwise": ["physics.surface_tension_model=pairwise"],
+                          "csf": ["physics.surface_tension_model=csf"]}
 # what the free-surface options cost and buy, on top of the limited scheme (the default until
 # the reconstructed solver; free-slip walls, the kernel correction, Verlet at CFL 0.6): that
 # scheme before them, the one-evaluation integrator at its own stable step, and shifting with
@@ -468,7 +471,7 @@ CASES = {
     "oscillating_droplet": ValidationCase(
         "oscillating_droplet", "validation/oscillating_droplet.toml", oscillation_metrics, "period_error", 0.05,
         _res([0.01, 0.0075, 0.005]),
-        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        schemes=SURFACE_TENSION_MODELS,
         description="|T / T_theory - 1| for mode 2"),
     "elliptical_drop": ValidationCase(
         "elliptical_drop", "validation/elliptical_drop.toml", elliptical_drop_metrics, "semi_major_error_end",
@@ -494,13 +497,13 @@ CASES = {
     "laplace_3d": ValidationCase(
         "laplace_3d", "validation/laplace3d.toml", laplace_metrics, "sigma_error", 0.03,
         _res([0.03, 0.02]),  # R/dx = 5, 7.5
-        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        schemes=SURFACE_TENSION_MODELS,
         description="3-D: |sigma from (dp_droplet - dp_flat) R / (2 sigma) - 1|",
         extra=("spurious_speed", "sigma_virial")),
     "oscillating_droplet_3d": ValidationCase(
         "oscillating_droplet_3d", "validation/oscillating_droplet3d.toml", oscillation_metrics, "period_error", 0.05,
         _res([0.0125, 0.01]),  # R/dx = 8, 10
-        schemes={"pairwise": ["physics.surface_tension_model=pairwise"], "csf": ["physics.surface_tension_model=csf"]},
+        schemes=SURFACE_TENSION_MODELS,
         description="3-D: |T / T_theory - 1| for mode 2, omega^2 = 8 sigma / (rho R^3)"),
     "splash": ValidationCase(
         "splash", "splash.toml", splash_metrics, "penetration_error", math.nan,

@@ -22,6 +22,34 @@ def coarse_splash():
     return case_from("splash", *COARSE_SPLASH)
 
 
+def assert_momentum_conserved(sim, seed, jitter, advance):
+    """Give the fluid of a fresh `sim` random velocities (and positions moved by up to `jitter`),
+    then check sum m dv/dt = 0 and that `advance(sim)` keeps the momentum, both to round-off:
+    every pair term is antisymmetric."""
+    from sphnb.options import FLUID
+
+    s = sim.state
+    dim = s.x.shape[1]
+    fluid = s.kind == FLUID
+    rng = np.random.default_rng(seed)
+    s.v[fluid] = rng.normal(0.0, 0.5, (fluid.sum(), dim))
+    s.x[fluid] += rng.uniform(-jitter, jitter, (fluid.sum(), dim))
+    sim.initialise()  # sorts the arrays into cell order
+    fluid = s.kind == FLUID
+    m = s.m[fluid][:, None]
+    force = np.sum(m * s.acc[fluid], axis=0)
+    scale = np.sum(np.abs(m * s.acc[fluid]))
+    assert scale > 0
+    assert np.all(np.abs(force) < 1e-12 * scale)
+    p0 = np.sum(m * s.v[fluid], axis=0)
+    sim.open_output(overwrite=True)
+    advance(sim)
+    sim.run_file.close()
+    fluid = s.kind == FLUID
+    p1 = np.sum(s.m[fluid][:, None] * s.v[fluid], axis=0)
+    assert np.allclose(p1, p0, rtol=0, atol=1e-12 * np.sum(s.m[fluid] * np.abs(s.v[fluid]).sum(1)))
+
+
 def same_state(a, b):
     """Bit-for-bit equality of two checkpoint array dicts."""
     return all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a) and set(a) == set(b)

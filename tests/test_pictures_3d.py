@@ -12,7 +12,7 @@ from sphnb.plots import PLANE, make_view, run_case, slab_mask
 from conftest import CONFIGS
 from test_cli import assert_one_line_error, invoke
 
-TINY_3D = ["lattice.spacing=0.1", "time.end=0.2", "output.interval=0.1"]
+TINY_3D = ["lattice.spacing=0.1", "time.end=0.2", "output.times=[]", "output.interval=0.1"]
 
 
 @pytest.fixture(scope="module")

@@ -9,7 +9,7 @@ from sphnb.options import FLUID
 from sphnb.output import list_frames, load_checkpoint, read_frame
 from sphnb.solver import Simulation, SimulationError
 
-from conftest import COARSE_SPLASH, CONFIGS, case_from, same_state
+from conftest import COARSE_SPLASH, CONFIGS, assert_momentum_conserved, case_from, same_state
 
 G = 9.81
 
@@ -72,25 +72,7 @@ def test_linear_momentum_is_conserved_without_walls_and_gravity(label, tmp_path)
     scheme, overrides = MOMENTUM_CASES[label]
     case = parse_case(BLOB.format(scheme=scheme), overrides=overrides)
     sim = Simulation.from_case(case, out_dir=tmp_path)
-    s = sim.state
-    fluid = s.kind == FLUID
-    rng = np.random.default_rng(3)
-    s.v[fluid] = rng.normal(0.0, 0.5, (fluid.sum(), 2))
-    s.x[fluid] += rng.uniform(-0.002, 0.002, (fluid.sum(), 2))
-    sim.initialise()  # sorts the arrays into cell order
-    fluid = s.kind == FLUID
-    m = s.m[fluid][:, None]
-    force = np.sum(m * s.acc[fluid], axis=0)
-    scale = np.sum(np.abs(m * s.acc[fluid]))
-    assert scale > 0
-    assert np.all(np.abs(force) < 1e-12 * scale)
-    p0 = np.sum(m * s.v[fluid], axis=0)
-    sim.open_output(overwrite=True)
-    sim.advance(0.02, 10**6)
-    sim.run_file.close()
-    fluid = s.kind == FLUID
-    p1 = np.sum(s.m[fluid][:, None] * s.v[fluid], axis=0)
-    assert np.allclose(p1, p0, rtol=0, atol=1e-12 * np.sum(s.m[fluid] * np.abs(s.v[fluid]).sum(1)))
+    assert_momentum_conserved(sim, seed=3, jitter=0.002, advance=lambda sim: sim.advance(0.02, 10**6))
 
 
 def test_droplet_centroid_falls_freely_until_contact(coarse_splash, tmp_path):

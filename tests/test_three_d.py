@@ -20,7 +20,7 @@ from sphnb.scene import build_scene
 from sphnb.solver import Simulation
 from sphnb.validation import hydrostatic_metrics
 
-from conftest import CONFIGS, case_from, same_state
+from conftest import CONFIGS, assert_momentum_conserved, case_from, same_state
 
 G = 9.81
 # the 3-D splash at twice its spacing: 8 000 fluid particles in the pool, 40 in the droplet
@@ -181,25 +181,7 @@ def test_3d_momentum_is_conserved_without_walls_and_gravity(tmp_path):
                      "fluid.0.upper=[1.3, 1.3, 0.9]", "fluid.0.hydrostatic=false", "output.times=[]",
                      "output.interval=0", "physics.surface_tension=2.0")
     sim = Simulation.from_case(case, out_dir=tmp_path)
-    s = sim.state
-    fluid = s.kind == FLUID
-    rng = np.random.default_rng(5)
-    s.v[fluid] = rng.normal(0.0, 0.5, (fluid.sum(), 3))
-    s.x[fluid] += rng.uniform(-0.004, 0.004, (fluid.sum(), 3))
-    sim.initialise()
-    fluid = s.kind == FLUID
-    m = s.m[fluid][:, None]
-    force = np.sum(m * s.acc[fluid], axis=0)
-    scale = np.sum(np.abs(m * s.acc[fluid]))
-    assert scale > 0
-    assert np.all(np.abs(force) < 1e-12 * scale)
-    p0 = np.sum(m * s.v[fluid], axis=0)
-    sim.open_output(overwrite=True)
-    sim.advance(1e9, 20)
-    sim.run_file.close()
-    fluid = s.kind == FLUID
-    p1 = np.sum(s.m[fluid][:, None] * s.v[fluid], axis=0)
-    assert np.allclose(p1, p0, rtol=0, atol=1e-12 * np.sum(s.m[fluid] * np.abs(s.v[fluid]).sum(1)))
+    assert_momentum_conserved(sim, seed=5, jitter=0.004, advance=lambda sim: sim.advance(1e9, 20))
 
 
 def test_3d_droplet_falls_freely_and_resume_is_bit_identical(tmp_path):
