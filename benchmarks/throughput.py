@@ -300,6 +300,17 @@ SCALING_SPACINGS = (0.014, 0.0078, 0.0044, 0.0025, 0.0014)
 SCALING_WARM = 20
 
 
+def measure_in_child(case, overrides, out, warm, warm_steps, steps, threads, repeat):
+    """`measure` of one case in a fresh process (so that its peak RSS is its own), read back from
+    the JSON that process writes to `out`."""
+    cmd = [sys.executable, __file__, "--case", str(case), "--warm", str(warm), "--warm-steps", str(warm_steps),
+           "--steps", str(steps), "--threads", threads, "--repeat", str(repeat), "--no-compile", "--json", str(out)]
+    for o in overrides:
+        cmd += ["--set", o]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return json.loads(Path(out).read_text())
+
+
 def scaling(a):
     """Cost per particle-step and memory against size, one fresh process per size (so that the
     peak RSS is that size's own), at every thread count."""
@@ -309,11 +320,8 @@ def scaling(a):
             out = Path(tmp) / f"{dx}.json"
             n_estimate = 1.07e6 * (0.0014 / dx) ** 2  # 1.07 million particles at 1.4 mm
             steps = max(10, min(a.steps, int(4e6 / n_estimate)))  # a few seconds per size
-            cmd = [sys.executable, __file__, "--case", str(ROOT / "configs/splash_square.toml"), "--set",
-                   f"lattice.spacing={dx}", "--warm", "0", "--warm-steps", str(SCALING_WARM), "--steps", str(steps),
-                   "--threads", a.threads, "--repeat", "5", "--no-compile", "--json", str(out)]
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-            r = json.loads(out.read_text())
+            r = measure_in_child(ROOT / "configs/splash_square.toml", [f"lattice.spacing={dx}"], out, 0,
+                                 SCALING_WARM, steps, a.threads, 5)
             for run in r["runs"]:
                 rows.append({"spacing": dx, "n_particles": r["n_particles"], "n_fluid": r["n_fluid"],
                              "neighbours": r["neighbours_per_fluid_particle"], "threads": run["threads"],
@@ -368,13 +376,8 @@ def dimensions(a):
         for label, case, overrides, warm, warm_steps in DIMENSION_CASES:
             out = Path(tmp) / f"{len(rows)}.json"
             big = warm == 0.0
-            cmd = [sys.executable, __file__, "--case", str(ROOT / case), "--warm", str(warm), "--warm-steps",
-                   str(warm_steps), "--steps", str(5 if big else a.steps), "--threads", a.threads, "--repeat",
-                   "2" if big else str(a.repeat), "--no-compile", "--json", str(out)]
-            for o in overrides:
-                cmd += ["--set", o]
-            subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
-            r = json.loads(out.read_text())
+            r = measure_in_child(ROOT / case, overrides, out, warm, warm_steps, 5 if big else a.steps, a.threads,
+                                 2 if big else a.repeat)
             for run in r["runs"]:
                 wall_per_step = run["ms_per_step"] * 1e-3
                 rows.append({"case": label, "n_particles": r["n_particles"], "n_fluid": r["n_fluid"],

@@ -335,10 +335,6 @@ class Tank:
     depth: float = 0.0
 
     @property
-    def dimension(self) -> int:
-        return 3 if self.depth > 0.0 else 2
-
-    @property
     def lengths(self) -> tuple[float, ...]:
         """The tank's extent along each axis, the vertical one last."""
         return (self.width, self.depth, self.height) if self.depth > 0.0 else (self.width, self.height)

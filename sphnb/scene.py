@@ -122,13 +122,9 @@ def _wall_axis(length, spacing, layers, periodic):
 def _horizontal_columns(axes):
     """The columns of the walls' horizontal grid, x fastest: positions, areas (widths in 2-D)
     and ring (the outermost layer a column lies in, -1 inside the tank)."""
-    grids = np.meshgrid(*[a[0] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][0]]
-    widths = np.meshgrid(*[a[1] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][1]]
-    layers = np.meshgrid(*[a[2] for a in axes], indexing="xy") if len(axes) == 2 else [axes[0][2]]
-    position = np.column_stack([g.ravel() for g in grids])
-    area = np.prod([w.ravel() for w in widths], axis=0)
-    ring = np.max([k.ravel() for k in layers], axis=0)
-    return position, area, ring
+    grids, widths, layers = ([g.ravel() for g in np.meshgrid(*[a[k] for a in axes], indexing="xy")]
+                             for k in range(3))
+    return np.column_stack(grids), np.prod(widths, axis=0), np.max(layers, axis=0)
 
 
 def dummy_wall_particles(case):
@@ -178,13 +174,8 @@ def repulsive_wall_particles(case):
         nodes.append(x)
         on_wall = np.zeros(len(x), bool) if periodic[a] else (np.isclose(x, 0.0) | np.isclose(x, lengths[a]))
         edge.append(on_wall)
-    if dim == 3:
-        grids = np.meshgrid(*nodes, indexing="xy")
-        columns = np.column_stack([g.ravel() for g in grids])
-        walls = np.meshgrid(*edge, indexing="xy")
-        on_side = (walls[0] | walls[1]).ravel()
-    else:
-        columns, on_side = nodes[0][:, None], edge[0]
+    columns = np.column_stack([g.ravel() for g in np.meshgrid(*nodes, indexing="xy")])
+    on_side = np.logical_or.reduce([w.ravel() for w in np.meshgrid(*edge, indexing="xy")])
     ny = max(1, round(H / ds))
     parts = [np.zeros((0, dim))]
     if not periodic[-1]:

@@ -47,6 +47,8 @@ SCHEMES = {
     "riemann": ["physics.scheme=riemann"],
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }
+# the default scheme alone, for the 3-D cases
+DEFAULT_SCHEME = {"riemann-reconstructed": SCHEMES["riemann-reconstructed"]}
 # the two surface-tension models, for the capillary cases
 SURFACE_TENSION_MODELS = {"pairwise": ["physics.surface_tension_model=pairwise"],
                           "csf": ["physics.surface_tension_model=csf"]}
@@ -481,17 +483,17 @@ CASES = {
                "min_gap_over_dx")),
     "hydrostatic_3d": ValidationCase(
         "hydrostatic_3d", "validation/hydrostatic3d.toml", hydrostatic_metrics, "pressure_error_mean", 0.01,
-        _res([0.05, 0.025]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        _res([0.05, 0.025]), schemes=DEFAULT_SCHEME,
         description="3-D cube tank: interior |p - rho0 g (H-z)| / (rho0 g H), mean",
         extra=("pressure_noise", "pressure_error_mean_tait", "max_speed_end")),
     "dam_break_slab_3d": ValidationCase(
         "dam_break_slab_3d", "validation/dam_break_slab3d.toml", dam_break_metrics, "front_rms_relative", 0.04,
-        _res([0.025, 0.0125]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        _res([0.025, 0.0125]), schemes=DEFAULT_SCHEME,
         description="3-D slab, periodic across: RMS of x/a against Martin & Moyce up to T = 3, / data range",
         extra=("front_best_delay_T", "height_rms", "min_gap_over_dx")),
     "dam_break_column_3d": ValidationCase(
         "dam_break_column_3d", "validation/dam_break_column3d.toml", dam_break_metrics, "front_rms_relative",
-        math.nan, _res([0.025, 0.0125]), schemes={"riemann-reconstructed": SCHEMES["riemann-reconstructed"]},
+        math.nan, _res([0.025, 0.0125]), schemes=DEFAULT_SCHEME,
         description="3-D square column spreading in x and y: its x front against Martin & Moyce's 2-D column",
         extra=("height_rms", "min_gap_over_dx")),
     "laplace_3d": ValidationCase(

@@ -30,7 +30,7 @@ import math
 import numba as nb
 import numpy as np
 
-from ..options import Calibration, LatticeKind
+from ..options import Calibration
 
 from ..jit import term as jit
 
