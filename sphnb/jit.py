@@ -10,7 +10,9 @@ compiled 40 % slower and ran 10 to 20 % slower than this.
 """
 import hashlib
 
+import llvmlite.binding as ll
 import numba as nb
+from numba.core.codegen import CPUCodeLibrary
 
 # fast-math without 'nnan'/'ninf', so that NaN checks keep working
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
@@ -31,3 +33,47 @@ def specialise(dispatcher, key):
     py = dispatcher.py_func
     py.__qualname__ = f"{py.__qualname__}__{hashlib.sha256(key.encode()).hexdigest()[:12]}"
     return dispatcher
+
+#: the functions a term record is made of: inlined into the loop shell at numba's level, so
+#: the shell's one compiled loop holds every term of a pass
+inline = nb.njit(inline="always", **JIT_OPTIONS)
+
+
+def _bind_linked_copies_locally():
+    """Make every compiled function call the copies of its callees that were compiled into it.
+
+    numba compiles each function into a library of its own and links into every caller a copy
+    of each callee (weak, `linkonce_odr`), which LLVM optimises again with the caller. At run
+    time the process binds each call to the first definition of that symbol it loaded, so
+    which copy runs depended on what the process had compiled or loaded before: a process
+    that compiled a pass itself ran the callee's own copy (compiled in its library first), a
+    process that loaded the pass from numba's disk cache ran the caller's copy. With
+    fast-math reassociation the two round differently: the same run of the same case gave
+    different last bits with a cold and a warm cache, and a run that compiled one function
+    in its own process parted from its reruns. Here the linked copies become `internal`
+    once their caller's module is optimised (optimisation still sees them as `linkonce_odr`,
+    so the code is what numba makes anyway): every call then binds to its caller's own copy,
+    in every process, however the code was obtained. The module other callers link stays
+    as numba makes it."""
+    finalize = CPUCodeLibrary._finalize_final_module
+    if getattr(finalize, "sphnb_binds_locally", False):
+        return
+
+    def finalize_binding_locally(self):
+        module = self._final_module
+        if self._shared_module is None:  # what other callers link: numba's own form of this module
+            shared = module.clone()
+            for fn in shared.functions:
+                if not fn.is_declaration and fn.linkage == ll.Linkage.external:
+                    fn.linkage = "linkonce_odr"
+            self._shared_module = shared
+        for fn in module.functions:
+            if not fn.is_declaration and fn.linkage == ll.Linkage.linkonce_odr:
+                fn.linkage = "internal"
+        return finalize(self)
+
+    finalize_binding_locally.sphnb_binds_locally = True
+    CPUCodeLibrary._finalize_final_module = finalize_binding_locally
+
+
+_bind_linked_copies_locally()
