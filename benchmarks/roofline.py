@@ -77,7 +77,7 @@ from sphnb.options import DUMMY_WALL, FLUID, Scheme, SurfaceTensionModel, WallMo
 from sphnb.physics.correction import FULL_SUPPORT_DIV_R_SHARE  # noqa: E402
 from sphnb.physics.shifting import FREE_SURFACE_DIV_R_SHARE  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
-from sphnb.state import grad_v_column  # noqa: E402
+from sphnb.state import moment_columns  # noqa: E402
 
 DIM = 2
 U1 = np.uint64(1)
@@ -657,8 +657,9 @@ CHECK_TOLERANCE = 1e-9
 
 def sphnb_fields(sim):
     """sphnb's pass results on its state (rows in cell order)."""
-    s, col = sim.state, sim.state.work.colour  # colour: g_i, div r_i, B_i (row by row), grad v_i
-    b, gv = DIM + 1, grad_v_column(DIM)
+    s, col = sim.state, sim.state.work.moments  # g_i, div r_i, B_i (row by row), grad v_i
+    columns = moment_columns(DIM, True)
+    b, gv = columns.correction, columns.velocity_gradient
     return {"g_x": col[:, 0], "g_y": col[:, 1], "div_r": col[:, DIM], "B_xx": col[:, b], "B_xy": col[:, b + 1],
             "B_yy": col[:, b + 3], "gradv_xx": col[:, gv], "gradv_xy": col[:, gv + 1], "gradv_yx": col[:, gv + 2],
             "gradv_yy": col[:, gv + 3], "acc_x": s.acc[:, 0], "acc_y": s.acc[:, 1], "u_x": s.xsph[:, 0],
@@ -669,11 +670,11 @@ def sphnb_pass(sim, name):
     """One of the three pair passes of sphnb's step on its current state, called as the integrator calls it."""
     it, P, W = sim.integrator, sim.state.particles, sim.state.work
     S, args = it.fields(P, W), (sim.prm, sim.grid_params)
-    sched = (W.blocks, W.colour_start, W.block_owner)
+    sched = W.schedule
     if name == "moments":  # the passes the time loop runs (integrate.make_integrator)
-        it.passes.volume_moments(S, *args, (W.colour,), W.nbr)
+        it.passes.volume_moments(S, *args, (W.moments,), W.nbr)
     elif name == "momentum":
-        it.passes.momentum_rates(S, *args, (P.drho, P.acc, P.xsph), W.nbr)
+        it.passes.momentum_rates(S, *args, (P.acc, P.xsph), W.nbr)
     else:
         it.passes.continuity_once(S, *args, (P.drho,), W.nbr, sched)
 

@@ -39,7 +39,6 @@ sys.path.insert(0, str(ROOT))
 from sphnb.case import load_case  # noqa: E402
 from sphnb.options import WallModel  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
-from sphnb.state import momentum_sums  # noqa: E402
 
 STARTUP_SNIPPET = """
 import time, sys
@@ -181,9 +180,9 @@ def phase_times(sim, repeat):
         out["dummy wall pressure"] = median_ms(lambda: passes.wall_state(S, prm, g, (W.p, P.rho, W.c), W.nbr), repeat)
     f = sim.features
     if f.volume_moments:
-        out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.colour,), W.nbr), repeat)
+        out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.moments,), W.nbr), repeat)
     if f.verlet:  # the default integrator's passes (integrate.make_integrator): continuity each pair once
-        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr),
+        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.acc, P.xsph), W.nbr),
                                         repeat)
         out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, W.schedule),
                                         repeat)
@@ -421,14 +420,14 @@ def gather_against_once(a):
         S = it.fields(P, W)
         it.prepare(P, W, prm, g, W.nbr)
         n, dim = P.x.shape
-        drho, acc, xsph, colour = np.zeros(n), np.zeros((n, dim)), np.zeros((n, dim)), W.colour.copy()
-        sums = momentum_sums(n, dim, sim.features)
+        drho, acc, xsph, moments = np.zeros(n), np.zeros((n, dim)), np.zeros((n, dim)), W.moments.copy()
+        scratch = np.zeros((n, max(1, ps.scratch_columns["momentum_once"])))
         calls = {
-            ("volume moments", "gather"): lambda: ps.volume_moments(S, prm, g, (colour,), W.nbr),
-            ("volume moments", "once"): lambda: ps.moments_once(S, prm, g, (colour,), W.nbr, W.schedule),
-            ("momentum", "gather"): lambda: ps.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr),
-            ("momentum", "once"): lambda: ps.momentum_once(S, prm, g, (drho, acc, xsph, sums), W.nbr, W.schedule),
-            ("continuity", "gather"): lambda: ps.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr),
+            ("volume moments", "gather"): lambda: ps.volume_moments(S, prm, g, (moments,), W.nbr),
+            ("volume moments", "once"): lambda: ps.moments_once(S, prm, g, (moments,), W.nbr, W.schedule),
+            ("momentum", "gather"): lambda: ps.momentum_rates(S, prm, g, (acc, xsph), W.nbr),
+            ("momentum", "once"): lambda: ps.momentum_once(S, prm, g, (acc, xsph, scratch), W.nbr, W.schedule),
+            ("continuity", "gather"): lambda: ps.continuity_rates(S, prm, g, (drho,), W.nbr),
             ("continuity", "once"): lambda: ps.continuity_once(S, prm, g, (drho,), W.nbr, W.schedule),
         }
         best = {}

@@ -26,6 +26,7 @@ import numpy as np
 
 from .options import FLUID
 from .passes import Fields
+from .state import moment_columns
 from .physics.eos import tait_elastic_energy
 from .physics.shifting import FREE_SURFACE_DIV_R_SHARE
 from .physics.surface_tension import CSF_FREE_SURFACE_FACTOR
@@ -33,22 +34,24 @@ from .physics.surface_tension import CSF_FREE_SURFACE_FACTOR
 
 def _fields(particles, work):
     p = particles
-    return Fields(p.x, p.v, p.rho, work.p, work.c, p.m, p.kind, work.cell, work.cell_start, work.colour)
+    return Fields(p.x, p.v, p.rho, work.p, work.c, p.m, p.kind, work.cell, work.cell_start, work.moments)
 
 
 def volume_moments(particles, work, prm, passes, g):
-    """Fill work.colour with g_i and div r_i (passes.volume_moments) for the current state."""
-    passes.volume_moments(_fields(particles, work), prm, g, (work.colour,), work.nbr)
-    return work.colour
+    """Fill work.moments (passes.volume_moments) for the current state; returns the colour
+    gradients g_i (N, dim) and div r_i (N,), views into it."""
+    passes.volume_moments(_fields(particles, work), prm, g, (work.moments,), work.nbr)
+    dim = particles.x.shape[1]
+    col = moment_columns(dim, passes.features.velocity_gradient)
+    return work.moments[:, col.gradient:col.gradient + dim], work.moments[:, col.div_r]
 
 
 def surface_length(particles, work, prm, passes, g):
     """An estimate of the free-surface length: f sum_i V_i |g_i| (f the CSF free-surface factor)."""
-    colour = volume_moments(particles, work, prm, passes, g)
-    dim = particles.x.shape[1]
+    colour_gradient, _ = volume_moments(particles, work, prm, passes, g)
     fluid = particles.kind == FLUID
     vol = particles.m[fluid] / particles.rho[fluid]
-    return CSF_FREE_SURFACE_FACTOR * float(np.sum(vol * np.linalg.norm(colour[fluid, :dim], axis=1)))
+    return CSF_FREE_SURFACE_FACTOR * float(np.sum(vol * np.linalg.norm(colour_gradient[fluid], axis=1)))
 
 
 def surface_energy(particles, work, prm, passes, g):
@@ -94,11 +97,11 @@ def bulk_diagnostics(particles, rho0):
 
 def free_surface_flag(particles, work, prm, passes, g):
     """int8 flag of the free-surface fluid particles, div r < 0.75 dim, on the
-    current (sorted) state. It overwrites the colour buffer with the values the next CSF
-    evaluation computes anyway."""
-    colour = volume_moments(particles, work, prm, passes, g)
+    current (sorted) state. It overwrites the moments buffer with the values the next step
+    computes anyway."""
+    _, div_r = volume_moments(particles, work, prm, passes, g)
     dim = particles.x.shape[1]
-    return ((particles.kind == FLUID) & (colour[:, dim] < FREE_SURFACE_DIV_R_SHARE * dim)).astype(np.int8)
+    return ((particles.kind == FLUID) & (div_r < FREE_SURFACE_DIV_R_SHARE * dim)).astype(np.int8)
 
 
 def nearest_distance(x):

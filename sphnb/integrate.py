@@ -119,16 +119,16 @@ def make_stepper(dim, periodic, cache=True):
 
     @jit
     def fields(P, W):
-        return Fields(P.x, P.v, P.rho, W.p, W.c, P.m, P.kind, W.cell, W.cell_start, W.colour)
+        return Fields(P.x, P.v, P.rho, W.p, W.c, P.m, P.kind, W.cell, W.cell_start, W.moments)
 
     @par
     def reorder(P, W, V, R):
         """Permute every per-particle array the step carries into the sorted order, through the
-        colour buffer (free until the next volume moments) and cell_of (free after the sort):
+        moments buffer (free until the next volume moments) and cell_of (free after the sort):
         two parallel loops in all. V and R are the velocity and density that travel with the
         particles: (v, rho) for Verlet, the half-step (vh, rhoh) for the predictor-corrector."""
         order = W.order  # one assignment per array (see equation_of_state)
-        wide = W.colour
+        wide = W.moments
         tp = W.cell_of
         x = P.x
         acc = P.acc
@@ -421,18 +421,17 @@ def make_integrator(passes, cache=True):
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
         if MOMENTS:
-            volume_moments(S, prm, g, (W.colour,), nbr)
-
-    # the pass that computes the acceleration: Verlet's momentum half, or the fused loop of the
-    # predictor-corrector, which computes drho in the same sweep
-    force_rates = momentum_rates if VERLET else fluid_rates
+            volume_moments(S, prm, g, (W.moments,), nbr)
 
     @jit
     def momentum(P, W, prm, g, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
-        force_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+        if VERLET:
+            momentum_rates(S, prm, g, (P.acc, P.xsph), nbr)
+        else:
+            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
         if CSF:
             csf_acceleration(S, prm, g, (P.acc,), nbr)
 
@@ -453,7 +452,7 @@ def make_integrator(passes, cache=True):
     @jit
     def shepard_reset(P, W, prm, g, nbr):
         """Replace the fluid's density by its Shepard-corrected summation."""
-        rho = W.colour[:, 0]  # the colour buffer is free here (the moments come after)
+        rho = W.moments[:, 0]  # the moments buffer is free here (the moments come after)
         shepard_density(fields(P, W), prm, g, (rho,), nbr)
         copy_into(P.rho, rho)
 

@@ -1,7 +1,7 @@
 """Loop shells: how a pass visits particles and their neighbours on the CPU.
 
-A pass is written as small functions of one particle i and one neighbour j (in
-sphnb.passes, calling the terms of sphnb.physics); a shell turns them into a compiled
+A pass is a set of small functions of one particle i and one neighbour j (composed by
+sphnb.compose from the term records of sphnb.physics); a shell turns them into a compiled
 loop. `gather_pass` is the CPU shell: a `prange` loop over the particles in which every
 thread lists the neighbours of its particle into its own row of a scratch buffer (the
 one neighbour walk, sphnb.grid) and folds the pair function over that list. Each
@@ -9,7 +9,7 @@ iteration writes only the rows of its own particle i and sums its neighbours in 
 order, so the results do not depend on the number of threads. Another shell (a GPU
 kernel, one thread per particle) can take the same functions.
 
-The functions a pass provides, all compiled with `inline="always"` (inline_jit):
+The functions a pass provides (`PassParts`), all compiled with `inline="always"`:
     select(i, S, prm)            -> bool: does particle i take part
     skip(i, S, prm, out)         what to write for a particle that does not
     begin(i, S, prm)             -> (mine, acc): the particle's own values, and zeroed sums
@@ -26,7 +26,7 @@ visits every pair once, from the particle listed first (sphnb.grid's forward wal
 adds the pair's share to both particles' sums. The blocks of cells of one colour
 (sphnb.grid.block_schedule) run on the threads at once; their writes never meet, and each
 particle's sums are added in an order fixed by the grid alone, so these results too are
-the same for any number of threads. Such a pass provides
+the same for any number of threads. Such a pass provides (`OnceParts`)
     zero(i, S, prm, out)         clear the sums of row i in `out` (every row is cleared)
     begin(i, S, prm)             -> (mine, acc): fluid i's own values, and zeroed sums
     terms(a, b, d, r2, S, prm, mine, acc) -> (acc, share): fluid a's sums with neighbour b
@@ -45,6 +45,7 @@ So arrays that are written are always bound one per statement (`a = out[0]`).
 """
 import hashlib
 from pathlib import Path
+from typing import NamedTuple
 
 import numba as nb
 import numpy as np
@@ -105,8 +106,27 @@ def parallel_jit(cache=True):
     return nb.njit(parallel=True, cache=cache, fastmath=FASTMATH, error_model="numpy")
 
 
-def inline_jit(cache=True):
-    return nb.njit(inline="always", cache=cache, fastmath=FASTMATH, error_model="numpy")
+class PassParts(NamedTuple):
+    """The functions of one gather pass (see the module docstring)."""
+
+    select: object
+    skip: object
+    begin: object
+    pair: object
+    end: object
+    near: object = None
+    near_pair: object = None
+    wants: object = None
+
+
+class OnceParts(NamedTuple):
+    """The functions of one each-pair-once pass (see the module docstring)."""
+
+    zero: object
+    begin: object
+    terms: object
+    add: object
+    finish: object
 
 
 @nb.njit(inline="always", cache=True)

@@ -3,21 +3,18 @@
 `Params` is a flat named tuple of numbers; numba passes it by value and reads a field as
 cheaply as a local, and its values never cause a recompilation. Vectors are stored per
 axis (gx, gy, gz; gz = 0 in 2-D), because numba's parallel loops cannot take a named
-tuple that holds tuples; `gravity(prm, dim)` puts them together again. Each constant is computed here once, by the term that owns it: B by
+tuple that holds tuples; `physics.balance.gravity(prm, dim)` puts them together again. Each constant is computed here once, by the term that owns it: B by
 `physics.eos`, a_D by `physics.kernel`, the pair strength by `physics.surface_tension`.
 """
 from typing import NamedTuple
 
 import numba as nb
 
-from .jit import term
-
 from .options import SurfaceTensionModel
 from .physics.declumping import DECLUMP_DISTANCE
 from .physics.eos import tait_stiffness
 from .physics.kernel import SUPPORT, wendland_c2_constant, wendland_w
 from .physics.surface_tension import csf_applied_sigma
-from .vec import take
 
 
 class Params(NamedTuple):
@@ -93,8 +90,3 @@ def make_params(case, scene, pair_strength):
         tank_z=float(case.tank.lengths[2]) if case.dimension == 3 else 0.0,
     )
 
-
-@term
-def gravity(prm, dim):
-    """The gravity vector of `prm` in `dim` dimensions (a compile-time constant)."""
-    return take(prm.gx, prm.gy, prm.gz, dim)

@@ -203,10 +203,10 @@ def compiled_integrator(features):
 
 def _cache_marker(features):
     """The file that says a feature set's code is in numba's disk cache for these sources."""
-    from . import passes
     from .loops import SOURCES_DIGEST
+    from .physics.kernel import wendland_w
 
-    folder = Path(passes.is_fluid._cache._cache_path)  # where numba keeps sphnb's cache
+    folder = Path(wendland_w._cache._cache_path)  # where numba keeps sphnb's cache
     key = hashlib.sha1(f"{features.tag()}:{SOURCES_DIGEST}:{nb.__version__}".encode()).hexdigest()[:16]
     return folder / f"sphnb-warm-{key}"
 

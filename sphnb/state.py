@@ -32,14 +32,28 @@ class Particles(NamedTuple):
 CHECKPOINT_ARRAYS = Particles._fields
 
 
-def grad_v_column(dim):
-    """First column of grad v_i in the colour buffer, after g_i, div r_i and B_i."""
-    return dim + 1 + dim * dim
+class MomentColumns(NamedTuple):
+    """The columns of the volume-moments buffer (Work.moments) in `dim` dimensions: what the
+    moments pass writes (passes "volume_moments") and every reader takes from it."""
+
+    gradient: int  # the colour gradient g_i: dim columns from here
+    div_r: int  # div r_i
+    correction: int  # the kernel correction B_i: dim^2 columns from here
+    velocity_gradient: int  # grad v_i: dim^2 columns from here, where the scheme reads it
+    width: int  # the columns the moments fill
 
 
-def colour_width(dim, velocity_gradient):
-    """Columns of the colour buffer: g_i, div r_i, B_i [, grad v_i] (passes.moments_parts)."""
-    return grad_v_column(dim) + (dim * dim if velocity_gradient else 0)
+def moment_columns(dim, velocity_gradient):
+    """The layout of the moments buffer: g_i, div r_i, B_i [, grad v_i]."""
+    grad_v = dim + 1 + dim * dim
+    return MomentColumns(gradient=0, div_r=dim, correction=dim + 1, velocity_gradient=grad_v,
+                         width=grad_v + (dim * dim if velocity_gradient else 0))
+
+
+def reorder_columns(dim):
+    """Columns the sort's reorder gathers through the moments buffer: x, v, dv/dt, rho, drho/dt,
+    m and kind (integrate.reorder)."""
+    return 3 * dim + 4
 
 
 class Work(NamedTuple):
@@ -53,7 +67,7 @@ class Work(NamedTuple):
     cell: np.ndarray  # int32 cell of each row after the sort
     order: np.ndarray  # int32 sorted row -> previous row
     cell_start: np.ndarray  # first row of each cell, then of the parking bin of removed particles (n_cells + 2)
-    colour: np.ndarray  # (N, colour_columns): g_i, div r_i, B_i [, grad v_i] (passes.volume_moments); from the
+    moments: np.ndarray  # (N, moments_buffer_columns): g_i, div r_i, B_i [, grad v_i] (MomentColumns); from the
     # sort to the moments pass the reorder's gather buffer, and Shepard's densities
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
     blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
@@ -66,28 +80,19 @@ class Work(NamedTuple):
         return self.blocks, self.colour_start, self.block_owner
 
 
-def colour_columns(dim, velocity_gradient):
-    """Columns of the colour buffer: the moments (colour_width), or the reorder's gather of
-    x, v, dv/dt, rho, drho/dt, m and kind (3 dim + 4), whichever is wider."""
-    return max(colour_width(dim, velocity_gradient), 3 * dim + 4)
-
-
-def momentum_sums(n, dim, features):
-    """The extra sums buffer of the each-pair-once momentum pass (passes.once_parts; the time loop
-    runs the gather form): the shifting gradient and the near-surface flag, then the declumping
-    gradient, at least one column."""
-    columns = (dim + 1 if features.shifting else 0) + (dim if features.declumping else 0)
-    return np.zeros((n, max(1, columns)))
+def moments_buffer_columns(dim, velocity_gradient):
+    """Columns of the moments buffer: the moments, or the reorder's gather, whichever is wider."""
+    return max(moment_columns(dim, velocity_gradient).width, reorder_columns(dim))
 
 
 def bytes_per_particle(dim, features):
     """The bytes a particle's rows take in Particles and Work (what allocate_work makes): the
     checkpointed arrays (x, v, acc, xsph: dim floats each; rho, m, drho, pid; kind), the
     half-step state of the predictor-corrector, p, c, the sort's three index arrays and the
-    colour buffer."""
+    moments buffer."""
     checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1
     half_step = 0 if features.verlet else 8 * dim + 8
-    return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * colour_columns(dim, features.velocity_gradient)
+    return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * moments_buffer_columns(dim, features.velocity_gradient)
 
 
 def neighbour_capacity(most_per_cell, dim):
@@ -138,7 +143,7 @@ class State:
 
     def allocate_work(self, grid, capacity, features):
         """Buffers for a run on `grid` (a grid.GridSpec) with the given feature set
-        (sphnb.features.Features): the colour buffer holds grad v_i where the scheme reads it,
+        (sphnb.features.Features): the moments buffer holds grad v_i where the scheme reads it,
         the half-step state is kept only for the predictor-corrector."""
         n, dim = self.n, self.dim
         blocks, colour_start = block_schedule(grid)
@@ -152,7 +157,7 @@ class State:
             cell=np.zeros(n, np.int32),
             order=np.zeros(n, np.int32),
             cell_start=np.zeros(grid.n_cells + 2, np.int64),
-            colour=np.zeros((n, colour_columns(dim, features.velocity_gradient))),
+            moments=np.zeros((n, moments_buffer_columns(dim, features.velocity_gradient))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
             blocks=blocks,
             colour_start=colour_start,

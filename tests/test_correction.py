@@ -7,6 +7,7 @@ import pytest
 from sphnb.options import FLUID
 from sphnb.physics import correction as C
 from sphnb.solver import Simulation
+from sphnb.state import moment_columns
 
 from conftest import case_from
 
@@ -66,7 +67,7 @@ def _rest_accelerations(tmp_path, *overrides, walls=False):
     interior = (y > 3 * case.h) & (y < 1.0 - 3 * case.h) & (x > 3 * case.h) & (x < case.tank.width - 3 * case.h)
     if walls:  # everything out of the surface's reach, the rows at the floor and walls included
         interior = y < 1.0 - 3 * case.h
-    return s.acc[f][interior], s.work.colour[f][interior]
+    return s.acc[f][interior], s.work.moments[f][interior]
 
 
 def test_a_pool_at_rest_is_in_equilibrium_with_the_correction(tmp_path):
@@ -81,6 +82,7 @@ def test_a_pool_at_rest_is_in_equilibrium_with_the_correction(tmp_path):
     assert np.max(np.abs(acc)) < 1e-6 * 9.81
     near_walls, _ = _rest_accelerations(tmp_path / "walls", "physics.kernel_correction=true", walls=True)
     assert np.max(np.abs(near_walls)) < 3e-4 * 9.81  # measured 1.1e-3 m/s^2 in the floor row
-    b = colour[:, 3:7]
+    col = moment_columns(2, True)
+    b = colour[:, col.correction:col.correction + 4]
     assert np.allclose(b[:, [1, 2]], 0.0, atol=1e-10)
     assert np.allclose(b[:, [0, 3]], 1 / 0.97392, rtol=2e-4)

@@ -14,6 +14,7 @@ from sphnb.case import parse_case
 from sphnb.output import read_frame
 from sphnb.physics.surface_tension import CSF_FREE_SURFACE_FACTOR
 from sphnb.solver import Simulation
+from sphnb.state import moment_columns
 
 SIGMA = 1.0  # N/m
 VISCOSITY = 0.2  # Pa s: damps the spurious currents and the capillary modes within the run
@@ -89,10 +90,11 @@ def test_csf_turns_the_pair_force_off(tmp_path):
     assert sim.prm.pair_strength == 0.0 and sim.prm.csf_sigma == pytest.approx(CSF_FREE_SURFACE_FACTOR * SIGMA)
     assert math.isinf(sim.limits["pair stiffness"]) and math.isfinite(sim.limits["capillary"])
     assert sim.features.csf and not sim.features.pairwise
-    colour = sim.state.work.colour  # colour gradient g_i (first dim columns) of the last evaluation
-    g = np.linalg.norm(colour[:, :sim.case.dimension], axis=1)
+    col = moment_columns(sim.case.dimension, sim.features.velocity_gradient)
+    moments = sim.state.work.moments  # the colour gradient g_i and div r_i of the last evaluation
+    g = np.linalg.norm(moments[:, col.gradient:col.gradient + sim.case.dimension], axis=1)
     assert 0.5 < np.max(g) * sim.case.h < 1.0  # measured 0.70 at the outer row
-    assert np.max(colour[:, sim.case.dimension]) > 1.5  # div r, about 2 inside the droplet
+    assert np.max(moments[:, col.div_r]) > 1.5  # div r, about 2 inside the droplet
 
 
 def test_capillary_time_step_uses_the_applied_surface_tension(tmp_path):

@@ -1,9 +1,11 @@
-"""Disabled physics is not compiled: the generated code of the fused pass's pair terms changes.
+"""Disabled physics is not compiled: the generated code of each pass's pair terms changes.
 
-The pair function of `fluid_rates` (and, with pairwise surface tension, its short-range
-sweep) is compiled on its own, without the disk cache, for the splash's feature set and
-for variants with one term switched off or on; the LLVM IR shows the term's arithmetic
-appear and disappear, and the pair's result changes accordingly.
+The pair function of the passes the default step runs (the momentum pass and its
+short-range sweep of the pairwise surface tension, the each-pair-once continuity pass, the
+volume moments) is compiled on its own, without the disk cache, for a feature set and for
+variants with one term switched off or on; the LLVM IR shows the term's arithmetic appear
+and disappear, and the pair's sums change accordingly. The sums are read by channel name
+from the pass's spec (sphnb.scheme).
 """
 import struct
 
@@ -20,10 +22,11 @@ from sphnb.solver import Simulation
 
 from conftest import COARSE_SPLASH, case_from
 
+# (pass, spec) of the passes compared here
+GATHER_SPECS = {"fluid_rates": "rates", "volume_moments": "volume_moments"}
 
-def compiled_pair(tmp_path, *overrides, config="splash"):
-    """(IR of the pair terms, IR of the short-range sweep or "", the pair's sums) for one
-    fluid particle and its nearest fluid neighbour (of the coarse splash by default)."""
+
+def _pair_setup(tmp_path, overrides, config):
     base = COARSE_SPLASH if config == "splash" else ["lattice.spacing=0.05"]
     sim = Simulation.from_case(case_from(config, *base, *overrides), out_dir=tmp_path)
     s, prm = sim.state, sim.prm
@@ -31,8 +34,20 @@ def compiled_pair(tmp_path, *overrides, config="splash"):
     s.v[fluid] = np.random.default_rng(5).normal(0.0, 0.3, (len(fluid), 2))  # approaching and shearing pairs
     p = tait_pressure(s.rho, prm.rho0, prm.b, prm.gamma)
     c = tait_sound_speed(s.rho, prm.rho0, prm.c0, prm.gamma)
-    S = Fields(s.x, s.v, s.rho, p, c, s.m, s.kind, s.work.cell, s.work.cell_start, s.work.colour)
-    parts = make_passes(features_for(sim.case), cache=False).parts["fluid_rates"]
+    S = Fields(s.x, s.v, s.rho, p, c, s.m, s.kind, s.work.cell, s.work.cell_start, s.work.moments)
+    i = int(fluid[len(fluid) // 2])
+    j = int(fluid[np.argsort(np.linalg.norm(s.x[fluid] - s.x[i], axis=1))[1]])
+    return sim, S, i, j
+
+
+def compiled_pair(tmp_path, *overrides, config="splash", name="fluid_rates"):
+    """(IR of the pair terms, IR of the short-range sweep or "", the pair's sums by channel) of a
+    gather pass for one fluid particle and its nearest fluid neighbour (of the coarse splash by
+    default)."""
+    sim, S, i, j = _pair_setup(tmp_path, overrides, config)
+    passes = make_passes(features_for(sim.case), cache=False)
+    parts = passes.parts[name]
+    channels = [c.name for c in passes.specs[GATHER_SPECS[name]].channels]
     begin, pair = parts.begin, parts.pair
 
     @nb.njit
@@ -41,9 +56,7 @@ def compiled_pair(tmp_path, *overrides, config="splash"):
         mine, acc = begin(i, S, prm)
         return pair(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
 
-    i = int(fluid[len(fluid) // 2])
-    j = int(fluid[np.argsort(np.linalg.norm(s.x[fluid] - s.x[i], axis=1))[1]])
-    result = one_pair(i, j, S, prm)
+    sums = dict(zip(channels, one_pair(i, j, S, sim.prm)))
     ir = one_pair.inspect_llvm(one_pair.signatures[0])
     near_ir = ""
     if parts.near_pair is not None:
@@ -55,9 +68,25 @@ def compiled_pair(tmp_path, *overrides, config="splash"):
             mine, acc = begin(i, S, prm)
             return near_pair(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
 
-        one_near(i, j, S, prm)
+        one_near(i, j, S, sim.prm)
         near_ir = one_near.inspect_llvm(one_near.signatures[0])
-    return ir, near_ir, result
+    return ir, near_ir, sums
+
+
+def compiled_once(tmp_path, *overrides, config="splash", name="continuity_once"):
+    """(IR of the pair terms, the pair's (sums, share)) of an each-pair-once pass."""
+    sim, S, i, j = _pair_setup(tmp_path, overrides, config)
+    parts = make_passes(features_for(sim.case), cache=False).parts[name]
+    begin, terms = parts.begin, parts.terms
+
+    @nb.njit
+    def one_pair(i, j, S, prm):
+        d = (S.x[i, 0] - S.x[j, 0], S.x[i, 1] - S.x[j, 1])
+        mine, acc = begin(i, S, prm)
+        return terms(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
+
+    result = one_pair(i, j, S, sim.prm)
+    return one_pair.inspect_llvm(one_pair.signatures[0]), result
 
 
 @pytest.fixture(scope="module")
@@ -91,24 +120,50 @@ def test_disabled_terms_shrink_the_pair_terms(splash_pair, tmp_path, override, t
     reduced, _, sums = compiled_pair(tmp_path, override)
     assert flops(reduced) < flops(full)
     if term == "xsph":  # the XSPH sum stays zero, the momentum sum does not change
-        assert sums[3] == (0.0, 0.0) and full_sums[3] != (0.0, 0.0)
-        assert sums[1] == full_sums[1]
+        assert sums["xsph_sum"] == (0.0, 0.0) and full_sums["xsph_sum"] != (0.0, 0.0)
+        assert sums["accel"] == full_sums["accel"]
     else:
-        assert sums[1] != full_sums[1]
+        assert sums["accel"] != full_sums["accel"]
 
 
 def test_laminar_viscosity_on_grows_the_pair_terms(splash_pair, tmp_path):
     plain, _, sums = splash_pair
     viscous, _, viscous_sums = compiled_pair(tmp_path, "physics.viscosity=0.001")
-    assert flops(viscous) > flops(plain) and viscous_sums[1] != sums[1]
+    assert flops(viscous) > flops(plain) and viscous_sums["accel"] != sums["accel"]
 
 
 def test_shifting_on_grows_the_pair_terms(tmp_path):
-    """Taylor-Green (periodic, no free surface) with and without the shifting sums."""
+    """Taylor-Green (periodic, no free surface) with and without the shifting sums. The moments
+    buffer is zero here, so every neighbour reads as at a free surface."""
     plain, _, sums = compiled_pair(tmp_path / "a", "physics.shifting=0", config="validation/taylor_green")
     shifted, _, shifted_sums = compiled_pair(tmp_path / "b", config="validation/taylor_green")
     assert flops(shifted) > flops(plain)
-    assert sums[4] == 0.0 and shifted_sums[4] > 0.0  # the kernel sum C_i
+    assert sums["shift_sum"] == (0.0, 0.0) and shifted_sums["shift_sum"] != (0.0, 0.0)
+    assert sums["near_surface"] == 0.0 and shifted_sums["near_surface"] == 1.0
+
+
+def test_density_diffusion_on_grows_the_continuity_pass(tmp_path):
+    """The each-pair-once continuity pass (the one the step runs) with and without delta-SPH:
+    both the particle's sum and its neighbour's share change."""
+    plain, (sums, share) = compiled_once(tmp_path / "a")
+    diffused, (d_sums, d_share) = compiled_once(tmp_path / "b", "physics.density_diffusion=0.1")
+    assert flops(diffused) > flops(plain)
+    assert d_sums[0] != sums[0] and d_share[0] != share[0]
+
+
+def test_the_velocity_gradient_sums_only_with_the_reconstructed_scheme(tmp_path):
+    """The moments pass sums H_i only for the reconstructed Riemann solver, which reads grad v."""
+    plain, _, sums = compiled_pair(tmp_path / "a", "physics.scheme=riemann-limited", name="volume_moments")
+    full, _, full_sums = compiled_pair(tmp_path / "b", name="volume_moments")
+    assert flops(full) > flops(plain)
+    assert "grad_v" not in sums and any(full_sums["grad_v"])
+    assert sums["correction"] == full_sums["correction"]
+
+
+def test_kernel_correction_on_grows_the_continuity_pass(tmp_path):
+    plain, (sums, _) = compiled_once(tmp_path / "a", "physics.kernel_correction=false")
+    corrected, (c_sums, _) = compiled_once(tmp_path / "b")
+    assert flops(corrected) > flops(plain)
 
 
 def _compiled_names(features):

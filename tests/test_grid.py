@@ -62,7 +62,7 @@ def test_grid_reports_particles_outside():
     n=st.integers(min_value=2, max_value=300),
     seed=st.integers(min_value=0, max_value=2**31 - 1),
     periodic=st.sampled_from([(False, False), (True, False), (False, True), (True, True)]),
-    radius=st.floats(min_value=0.03, max_value=0.25),
+    radius=st.floats(min_value=0.03, max_value=0.23),  # a periodic 0.6 m must hold 2.5 supports
     width=st.floats(min_value=0.6, max_value=1.7),
 )
 def test_forward_walk_lists_each_pair_once_and_colours_never_meet(n, seed, periodic, radius, width):

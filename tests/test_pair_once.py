@@ -1,8 +1,9 @@
 """Each pair once equals each pair from both sides.
 
-The each-pair-once passes (sphnb.passes.once_parts, moments_once; shell sphnb.loops.pair_once_pass;
-Verlet runs the continuity one) add each pair's share to both particles; the gather passes
-(rates_parts, moments_parts; shell gather_pass) sum every particle's neighbours. On running states with
+The each-pair-once passes (sphnb.compose.once_parts; shell sphnb.loops.pair_once_pass; Verlet
+runs the continuity one) add each pair's share to both particles; the gather passes
+(sphnb.compose.gather_parts; shell gather_pass) sum every particle's neighbours. Both are
+composed from the same term records. On running states with
 random velocities, both give the same moments, accelerations, position corrections and
 density rates to round-off, for feature sets that between them switch on every pair term:
 the splash's (kernel correction, reconstructed Riemann solver, artificial viscosity, pairwise
@@ -15,7 +16,7 @@ import pytest
 
 from sphnb.options import FLUID
 from sphnb.solver import Simulation
-from sphnb.state import colour_width, momentum_sums
+from sphnb.state import moment_columns
 
 from conftest import COARSE_SPLASH, case_from
 
@@ -56,8 +57,8 @@ def test_the_continuity_pass_each_pair_once_matches_its_gather_form(tmp_path):
     fluid = P.kind == FLUID
     S = it.fields(P, W)
     n, dim = P.x.shape
-    drho, acc, xsph = np.zeros(n), np.zeros((n, dim)), np.zeros((n, dim))
-    it.passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
+    drho = np.zeros(n)
+    it.passes.continuity_rates(S, prm, g, (drho,), W.nbr)
     once = np.zeros(n)
     it.passes.continuity_once(S, prm, g, (once,), W.nbr, W.schedule)
     close(once[fluid], drho[fluid], "density rate")
@@ -72,19 +73,20 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     passes = it.passes
     fluid = P.kind == FLUID
     S = it.fields(P, W)
-    sched = (W.blocks, W.colour_start, W.block_owner)
+    sched = W.schedule
     if sim.features.volume_moments:
-        moments = colour_width(s.dim, sim.features.velocity_gradient)  # the rest is the reorder's scratch
-        passes.volume_moments(S, prm, g, (W.colour,), W.nbr)
-        gather = W.colour[:, :moments].copy()
-        passes.moments_once(S, prm, g, (W.colour,), W.nbr, sched)
-        close(W.colour[:, :moments], gather, "volume moments")
+        moments = moment_columns(s.dim, sim.features.velocity_gradient).width  # the rest is the reorder's scratch
+        passes.volume_moments(S, prm, g, (W.moments,), W.nbr)
+        gather = W.moments[:, :moments].copy()
+        passes.moments_once(S, prm, g, (W.moments,), W.nbr, sched)
+        close(W.moments[:, :moments], gather, "volume moments")
     n, dim = P.x.shape
     acc, xsph, drho = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
-    passes.momentum_rates(S, prm, g, (drho, acc, xsph), W.nbr)
-    passes.continuity_rates(S, prm, g, (drho, acc, xsph), W.nbr)
+    passes.momentum_rates(S, prm, g, (acc, xsph), W.nbr)
+    passes.continuity_rates(S, prm, g, (drho,), W.nbr)
     once = np.zeros((n, dim)), np.zeros((n, dim)), np.zeros(n)
-    passes.momentum_once(S, prm, g, (once[2], once[0], once[1], momentum_sums(n, dim, sim.features)), W.nbr, sched)
+    scratch = np.zeros((n, max(1, passes.scratch_columns["momentum_once"])))
+    passes.momentum_once(S, prm, g, (once[0], once[1], scratch), W.nbr, sched)
     passes.continuity_once(S, prm, g, (once[2],), W.nbr, sched)
     close(once[0][fluid], acc[fluid], "acceleration")
     if sim.features.xsph or sim.features.shifting or sim.features.declumping:  # declumping alone may find no pair

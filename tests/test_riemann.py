@@ -149,6 +149,7 @@ def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
     reference run, so the suite compiles it once). The same run checks the velocity gradient it
     reconstructs with: second-order accurate for a smooth shear."""
     from sphnb.diagnostics import volume_moments
+    from sphnb.state import moment_columns
 
     case = case_from("validation/pressurised_box", "physics.scheme=riemann-reconstructed", "time.end=0.3",
                      "physics.alpha=0", "physics.shepard_interval=0")
@@ -161,8 +162,9 @@ def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
     k = 2 * np.pi / case.tank.width
     s.v[:, 0] = 0.1 * np.sin(k * s.x[:, 1])  # v_x(y): d v_x / d y = 0.1 k cos(k y)
     s.v[:, 1] = 0.0
-    colour = volume_moments(s.particles, s.work, sim.prm, sim.passes, sim.grid_params)
-    grad = colour[:, 3 + 4: 3 + 8]  # after g_i, div r_i and B_i
+    volume_moments(s.particles, s.work, sim.prm, sim.passes, sim.grid_params)
+    col = moment_columns(2, True)
+    grad = s.work.moments[:, col.velocity_gradient:col.velocity_gradient + 4]
     exact = 0.1 * k * np.cos(k * s.x[:, 1])
     assert np.max(np.abs(grad[:, 1] - exact)) < 0.01 * 0.1 * k
     assert np.max(np.abs(grad[:, [0, 2, 3]])) < 0.01 * 0.1 * k

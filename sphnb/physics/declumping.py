@@ -15,8 +15,9 @@ XSPH): mass and momentum are untouched. Monaghan's artificial stress, which repe
 under tension, was measured and left out: on the splash it took the smallest gap from
 0.008 dx only to 0.023 dx, the glued pairs being at p = 0.
 """
-from ..jit import term as jit
-from ..vec import capped, scale
+from ..jit import inline, term as jit
+from ..terms import FLUID_ONLY, Term
+from ..vec import add, axpy, capped, scale
 
 #: pairs closer than this share of the lattice spacing are pushed apart
 DECLUMP_DISTANCE = 0.75
@@ -34,3 +35,28 @@ def declumping_weight(w, w_near):
 def declumping_velocity(weighted_grad, strength, cap):
     """-A h U sum_j [...] V_j grad W (strength = A h U), capped at `cap` = U."""
     return capped(scale(-strength, weighted_grad), cap)
+
+
+def declumping_term():
+    """The weighted kernel-gradient sum over fluid neighbours closer than 0.75 dx, and the
+    declumping velocity added to u_i."""
+
+    @inline
+    def pair(q, own, prm, s_d):
+        if q.r2 < prm.declump_r2:
+            return axpy(s_d, q.vol * declumping_weight(q.w, prm.w_declump), q.grad)
+        return s_d
+
+    @inline
+    def mirror(q, own, prm, s_d):
+        if q.r2 < prm.declump_r2:
+            return axpy(s_d, -own.vol * declumping_weight(q.w, prm.w_declump), q.grad)
+        return s_d
+
+    @inline
+    def finish(own, prm, sums):
+        u, s_d = sums
+        return add(u, declumping_velocity(s_d, prm.declump_strength, prm.shift_cap))
+
+    return Term("declumping", FLUID_ONLY, mirror_own={"vol"}, needs={"vol", "w", "grad"}, sums=("declump_sum",), pair=pair,
+                mirror=mirror, reads=("drift", "declump_sum"), writes=("drift",), finish=finish)

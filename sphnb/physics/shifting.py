@@ -11,12 +11,13 @@ stagnation points are shifted too. Near a free surface (the particle or a fluid 
 flagged by `at_free_surface`) only the part along the surface is kept: the surface neither
 swells nor shrinks."""
 
-from ..vec import axpy, capped, dot, norm2, scale
+from ..jit import inline, term as jit
+from ..options import FLUID
+from ..terms import FLUID_AND_WALLS, Term
+from ..vec import add, axpy, capped, dot, norm2, scale
 
-from ..jit import term as jit
-
+# the anti-pairing weight 1 + R (W_ij / W(dx))^n, with n = 4 (written out as q2 * q2)
 PAIRING_R = 0.2
-PAIRING_N = 4
 # a fluid particle is at a free surface where div r_i = -sum_j V_j x_ij . grad_i W_ij (over
 # fluid and walls, which count as volume) is below this share of the dimension (Lo & Shao 2002;
 # Marrone et al. 2010 use the eigenvalue of the renormalisation matrix to the same end)
@@ -54,3 +55,34 @@ def shifting_velocity(at_surface, near_surface, grad_c, weighted_grad, strength,
         if g2 > 0.0:
             u = axpy(u, -dot(u, grad_c) / g2, grad_c)
     return capped(u, cap)
+
+
+def shifting_term(dim):
+    """The weighted kernel-gradient sum over fluid and walls (walls count as volume: nobody is
+    shifted into a wall), whether a fluid neighbour is at a free surface, and the shifting
+    velocity added to u_i."""
+    DIM = dim
+
+    @inline
+    def pair(q, own, prm, sums):
+        s_t, near = sums
+        if q.kind == FLUID and at_free_surface(q.div_r, DIM):
+            near = 1.0
+        return axpy(s_t, q.vol * shifting_pair_weight(q.w, prm.w_dx), q.grad), near
+
+    @inline
+    def mirror(q, own, prm, sums):
+        s_t, near = sums
+        if own.at_surface:
+            near = 1.0
+        return axpy(s_t, -own.vol * shifting_pair_weight(q.w, prm.w_dx), q.grad), near
+
+    @inline
+    def finish(own, prm, sums):
+        u, s_t, near = sums
+        return add(u, shifting_velocity(own.at_surface, near > 0.0, own.g, s_t, prm.shift_strength, prm.shift_cap))
+
+    return Term("shifting", FLUID_AND_WALLS, mirror_own={"vol", "at_surface"}, finish_own={"at_surface", "g"},
+                needs={"div_r", "vol", "w", "grad"},
+                sums=("shift_sum", "near_surface"), pair=pair, mirror=mirror,
+                reads=("drift", "shift_sum", "near_surface"), writes=("drift",), finish=finish)

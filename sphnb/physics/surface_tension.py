@@ -27,12 +27,12 @@ f = 1.92 restores the full force (docs/method.md gives the measurements behind i
 """
 import math
 
-import numba as nb
 import numpy as np
 
-from ..options import Calibration
-
-from ..jit import term as jit
+from ..jit import inline, term as jit
+from ..options import FLUID, Calibration
+from ..terms import FLUID_ONLY, Term
+from ..vec import add, axpy, dot, norm2, scale, sub
 
 MEAN_FIELD_2D = 0.04757  # int_0^1 q^2 u(q) dq, u = (2/3pi)(1 + sin(3 pi q/2))
 MEAN_FIELD_3D = 0.04236  # (pi/2) int_0^1 q^3 u(q) dq
@@ -188,3 +188,77 @@ def csf_curvature(num, den, den_tangential, dim):
     if den > 0.0:
         return dim * num / den
     return 0.0
+
+
+# ------------------------------------------------------------------ term records
+
+
+def pairwise_force_term():
+    """sum_j F_ij over fluid j within the range R, a force per unit depth in 2-D; it enters
+    dv_i/dt as 1/m_i of the sum, after gravity."""
+
+    @inline
+    def within(r2, prm):
+        return r2 < prm.pair_range * prm.pair_range
+
+    @inline
+    def pair(q, own, prm, f):
+        return axpy(f, pair_surface_force(q.r, prm.pair_range, prm.pair_strength) / q.r, q.d)
+
+    @inline
+    def mirror(q, own, prm, f):
+        return axpy(f, -pair_surface_force(q.r, prm.pair_range, prm.pair_strength) / q.r, q.d)
+
+    @inline
+    def finish(own, prm, sums):
+        a, f = sums
+        return add(a, scale(1.0 / own.m, f))
+
+    return Term("pairwise surface tension", FLUID_ONLY, finish_own={"m"}, needs={"r"}, sums=("pair_force",), pair=pair,
+                mirror=mirror, reads=("accel", "pair_force"), writes=("accel",), finish=finish, within=within)
+
+
+def pair_potential_term():
+    """Half of phi(r_ij) per fluid pair (each pair is visited from both sides): a particle's
+    share of the pairwise surface energy."""
+
+    @inline
+    def pair(q, own, prm, e):
+        return e + 0.5 * pair_surface_potential(q.r, prm.pair_range, prm.pair_strength)
+
+    return Term("pairwise surface energy", FLUID_ONLY, needs={"r"}, sums=("energy",), pair=pair)
+
+
+@inline
+def has_valid_normal(kind, g, prm):
+    """j is fluid and its colour gradient is long enough for a normal, |g_j| > 0.1 / h: the
+    neighbours the curvature sums take."""
+    g_min = CSF_NORMAL_THRESHOLD / prm.h
+    gj2 = norm2(g)
+    return kind == FLUID and gj2 > g_min * g_min
+
+
+def csf_term(dim):
+    """The curvature sums over fluid neighbours with valid normals (the pass takes no others:
+    `has_valid_normal`), and the continuum surface force csf_sigma kappa_i g_i / rho_i
+    added to the acceleration."""
+    DIM = dim
+
+    @inline
+    def pair(q, own, prm, sums):
+        num, den, den_t = sums
+        fw = q.m / q.rho * q.fw  # V_j of fluid j
+        xn = dot(own.normal, q.d)
+        num += fw * dot(sub(q.normal, own.normal), q.d)
+        den -= fw * q.r2  # V_j r |grad W| (F <= 0)
+        den_t -= fw * (q.r2 - xn * xn)  # the same with x_ij projected on the surface
+        return num, den, den_t
+
+    @inline
+    def finish(own, prm, sums):
+        num, den, den_t = sums
+        return scale(prm.csf_sigma * csf_curvature(num, den, den_t, float(DIM)) / own.rho, own.g)
+
+    return Term("continuum surface force", FLUID_ONLY, own={"g", "normal"}, finish_own={"g", "rho"},
+                needs={"normal", "m", "rho", "fw"}, sums=("csf_num", "csf_den", "csf_den_t"), pair=pair,
+                reads=("csf_num", "csf_den", "csf_den_t"), writes=("accel",), finish=finish)

@@ -12,12 +12,12 @@ laminar viscous term keeps -v_i.
 A repulsive boundary particle pushes fluid particles closer than r0 away with the
 Lennard-Jones-type force per unit mass D ((r0/r)^12 - (r0/r)^4) x_ij / r^2.
 """
-import numba as nb
-
+from ..jit import inline, term as jit
 from ..options import FLUID
+from ..terms import FLUID_ONLY, REPULSIVE_ONLY, Term
 from ..vec import axpy, dot, scale
-
-from ..jit import term as jit
+from .balance import gravity
+from .eos import tait_density, tait_sound_speed
 
 # how far past the wall line a fluid particle may go before the run stops as a leak, in
 # units of the dummy-layer spacing: the first dummy layer sits at half a spacing behind
@@ -85,3 +85,34 @@ def lennard_jones_wall(r, r0, strength):
     q2 = q * q
     q4 = q2 * q2
     return strength * (q4 * q4 * q4 - q4) / (r * r)
+
+
+def dummy_wall_state_term(dim):
+    """p_w, rho_w and c_w of a dummy wall particle w from the sums over its fluid neighbours:
+    sum_f W_wf, sum_f p_f W_wf and sum_f rho_f (x_w - x_f) W_wf."""
+    DIM = dim
+
+    @inline
+    def pair(q, own, prm, sums):
+        s_w, s_pw, s_rx = sums
+        return s_w + q.w, s_pw + q.p * q.w, axpy(s_rx, q.rho * q.w, q.d)
+
+    @inline
+    def finish(own, prm, sums):
+        s_w, s_pw, s_rx = sums
+        p_w = wall_pressure(s_w, s_pw, s_rx, gravity(prm, DIM), prm.b)
+        rho_w = tait_density(p_w - prm.p_b, prm.rho0, prm.b, prm.gamma)
+        return p_w, rho_w, tait_sound_speed(rho_w, prm.rho0, prm.c0, prm.gamma)
+
+    return Term("dummy wall state", FLUID_ONLY, needs={"w", "p", "rho"}, sums=("wall_w", "wall_pw", "wall_rx"),
+                pair=pair, reads=("wall_w", "wall_pw", "wall_rx"), writes=("p", "rho", "c"), finish=finish)
+
+
+def repulsive_wall_term():
+    """D ((r0/r)^12 - (r0/r)^4) x_ij / r^2 from a repulsive boundary particle (walls take no share)."""
+
+    @inline
+    def pair(q, own, prm, a):
+        return axpy(a, lennard_jones_wall(q.r, prm.lj_r0, prm.lj_d), q.d)
+
+    return Term("repulsive wall", REPULSIVE_ONLY, needs={"r"}, sums=("accel",), pair=pair)
