@@ -14,7 +14,6 @@ the data range), which must shrink for the front to converge. Prints a table, wr
 """
 import argparse
 import json
-import math
 import sys
 import time
 from pathlib import Path

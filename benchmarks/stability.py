@@ -87,7 +87,8 @@ def cfl_sweep(cfls, schemes, out, settings=()):
 
 def run_case(config, overrides, out):
     """Run a case through the solver; returns (status line, case, run path)."""
-    from sphnb.solver import Simulation, SimulationError
+    from sphnb.monitors import SimulationError
+    from sphnb.solver import Simulation
 
     case = load_case(ROOT / "configs" / config, overrides=overrides)
     sim = Simulation.from_case(case, out_dir=out)

@@ -188,8 +188,8 @@ def phase_times(sim, repeat):
                                         repeat)
     else:
         out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
-    if f.csf:
-        out["CSF curvature and force"] = median_ms(lambda: passes.csf_acceleration(S, prm, g, (P.acc,), W.nbr), repeat)
+    if hasattr(passes, "surface_force"):
+        out["surface force (CSF)"] = median_ms(lambda: passes.surface_force(S, prm, g, (P.acc,), W.nbr), repeat)
     if sim.features.shepard:
         shep = median_ms(lambda: passes.shepard_density(S, prm, g, (np.zeros(P.x.shape[0]),), W.nbr), repeat)
         out[f"Shepard (1 in {sim.case.physics.shepard_interval} steps, amortised)"] = shep / sim.case.physics.shepard_interval

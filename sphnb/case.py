@@ -912,36 +912,7 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
         gauges=gauges,
         source=source,
     )
-    _check_start_pressures(case)
     return case
-
-
-def _check_start_pressures(case: Case) -> None:
-    """Refuse a body whose equilibrium start (a droplet's Laplace pressure, and the pairwise
-    model's cohesion pressure in droplets and blocks that are not hydrostatic) needs a density
-    outside the run's sane bounds: the first step would stop."""
-    from .scene import cohesion_pressure, density_at_pressure, droplet_density, droplet_pressure  # lazily: no cycle
-    from .solver import RHO_HIGH, RHO_LOW
-
-    rho0 = case.physics.rho0
-
-    def sane(rho):
-        return math.isfinite(rho) and RHO_LOW * rho0 <= rho <= RHO_HIGH * rho0
-
-    bounds = f"outside the run's sane bounds {RHO_LOW:g} to {RHO_HIGH:g} rho0: lower the surface tension or raise physics.c0"
-    cohesion = cohesion_pressure(case)
-    rho = float(density_at_pressure(case, cohesion))
-    if cohesion != 0.0 and not sane(rho):
-        _fail(case.source, f"the pairwise surface tension's cohesion pressure (from physics.surface_tension = "
-                           f"{case.physics.surface_tension!r}) is {_g(cohesion)} Pa, which needs rho = {_g(rho)} "
-                           f"kg/m^3 at rest, {bounds}")
-    for i, drop in enumerate(case.droplets):
-        rho = droplet_density(case, drop)
-        if not sane(rho):
-            _fail(case.source, f"droplet[{i}]: its equilibrium start pressure (sigma / R from "
-                               f"physics.surface_tension = {case.physics.surface_tension!r} and radius "
-                               f"{drop.radius!r}, plus any pairwise cohesion) is {_g(droplet_pressure(case, drop))} "
-                               f"Pa, which needs rho = {_g(rho)} kg/m^3, {bounds}")
 
 
 def _read_tank(t: _Table) -> Tank:

@@ -75,9 +75,10 @@ class ProgressDisplay:
 
 def _execute(sim, end_time, quiet, overwrite=False):
     """Run a prepared simulation, mapping every expected failure to one line."""
+    from .limits import ConfigurationError
+    from .monitors import SimulationError
     from .options import Outflow
     from .output import CheckpointError, OutputError
-    from .solver import ConfigurationError, SimulationError
 
     display = ProgressDisplay(quiet=quiet)
     try:
@@ -124,25 +125,20 @@ def _load(case_path, overrides):
         _fail(str(err), EXIT_BAD_INPUT)
 
 
-def _compile_first(case, quiet):
-    """Compile the case's code in a child process unless numba's cache holds it, so that this
-    run executes the cached code that a resume will load (sphnb.solver.compile_in_child)."""
-    from .features import features_for
-    from .solver import compile_in_child, needs_child_compile
-
-    if not needs_child_compile(features_for(case)):
-        return  # this process holds the code already (a test calling the command), or the cache does
-    if not quiet:
-        click.echo("compiling this case's feature set (once; numba caches it on disk) ...")
-    compile_in_child(case)
+def _say_if_compiling(sim, quiet):
+    """Tell the user when the run starts by compiling its feature set (numba then caches it)."""
+    if not quiet and not sim.compiled:
+        click.echo("compiling this case's feature set (once: numba caches it on disk) ...")
 
 
 def _simulation(case, out):
-    from .solver import ConfigurationError, Simulation
+    from .case import CaseError
+    from .limits import ConfigurationError
+    from .solver import Simulation
 
     try:
         return Simulation.from_case(case, out_dir=out)
-    except (ConfigurationError, ValueError) as err:
+    except (CaseError, ConfigurationError, ValueError) as err:
         _fail(str(err), EXIT_BAD_INPUT)
     except ArithmeticError as err:  # an extreme case value that the guards did not foresee
         _fail(f"{case.source}: the case's numbers overflow ({err}): check its extreme values", EXIT_BAD_INPUT)
@@ -177,7 +173,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
     if end_time is not None and not end_time > 0:
         _fail(f"--end-time {end_time}: must be positive", EXIT_BAD_INPUT)
     sim = _simulation(case, out)
-    _compile_first(case, quiet)
+    _say_if_compiling(sim, quiet)
     if not quiet:
         click.echo(f"{case.name}: {sim.scene.n_fluid} fluid + {sim.scene.n_wall} wall particles, h = {case.h:.6g} m, "
                    f"c0 = {case.physics.c0:.4g} m/s, ~{sim.expected_steps(end_time)} steps to "
@@ -194,7 +190,8 @@ def resume(checkpoint, end_time, threads, quiet):
     """Continue a run from its CHECKPOINT file."""
     from .case import CaseError
     from .output import CheckpointError, OutputError
-    from .solver import Simulation, SimulationError
+    from .monitors import SimulationError
+    from .solver import Simulation
 
     _set_threads(threads)
     try:
@@ -205,7 +202,7 @@ def resume(checkpoint, end_time, threads, quiet):
     if t_end <= sim.state.t:
         _fail(f"{checkpoint}: the run is already at t = {sim.state.t:g} s (end {t_end:g} s): "
               f"pass a later --end-time to go further", EXIT_BAD_INPUT)
-    _compile_first(sim.case, quiet)
+    _say_if_compiling(sim, quiet)
     if not quiet:
         click.echo(f"{sim.case.name}: resuming at t = {sim.state.t:g} s, step {sim.state.step}, to t = {t_end:g} s")
     _execute(sim, t_end, quiet)
@@ -216,7 +213,7 @@ def resume(checkpoint, end_time, threads, quiet):
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a case value (repeatable).")
 def check(case_file, overrides):
     """Validate CASE_FILE and print what a run would do."""
-    from .solver import memory_estimate
+    from .limits import memory_estimate
 
     case = _load(case_file, overrides)
     sim = _simulation(case, None)
@@ -254,17 +251,9 @@ def check(case_file, overrides):
 
 
 def _surface_tension_line(case, sim):
-    from .options import SurfaceTensionModel
-    from .solver import applied_surface_tension
+    from .features import case_tension
 
-    ph = case.physics
-    if not ph.surface_tension:
-        return "surface tens. off"
-    if ph.surface_tension_model == SurfaceTensionModel.PAIRWISE:
-        return (f"surface tens. sigma = {ph.surface_tension:g} N/m, pairwise, range {ph.surface_tension_range:g} h "
-                f"-> pair strength s = {sim.st_strength:.6g} ({ph.surface_tension_calibration})")
-    return (f"surface tens. sigma = {ph.surface_tension:g} N/m, {ph.surface_tension_model} "
-            f"(applies {applied_surface_tension(case):.6g} N/m with its free-surface factor)")
+    return f"surface tens. {case_tension(case).describe(case, sim.st_strength)}"
 
 
 def _capillarity_line(case):

@@ -469,32 +469,40 @@ def gather_parts(spec, dim, features):
     def end(i, own, acc, S, prm, out):
         store(i, finishes(make_end(i, S, prm, own), prm, acc), out)
 
-    near = near_pair = None
-    if near_terms:
-        within = near_terms[0].within
-        near_fold = L.steps(near_terms, False)
-        make_near_pair = pair_builder(dim, resolve((), needs_of(near_terms)[1])[1], features,
-                                      moment_columns(dim, features.velocity_gradient))
-
-        @inline
-        def near(j, r2, S, prm):
-            return within(r2, prm) & (S.kind[j] == FLUID)
-
-        @inline
-        def near_pair(i, j, d, r2, S, prm, own, acc):
-            return near_fold(make_near_pair(own, j, d, r2, FLUID, S, prm)[1], own, prm, (acc, no_factors()))[0]
-
-    wants = None
-    if spec.direct:
-        couples = set().union(*(t.couples for t in spec.terms))
-        if couples != {FLUID}:
-            raise ValueError(f"{spec.name}: the direct walk takes fluid neighbours only")
-
-        @inline
-        def wants(j, S):
-            return S.kind[j] == FLUID
-
+    near, near_pair = _near_sweep(L, near_terms, dim, features) if near_terms else (None, None)
+    wants = _wanted(spec) if spec.direct else None
     return PassParts(spec.select, _rest(spec, L), begin, pair, end, near, near_pair, wants)
+
+
+def _near_sweep(L, near_terms, dim, features):
+    """(near, near_pair) of the gather shell: the fluid neighbours within the terms' range, and
+    those terms over them."""
+    within, no_factors = near_terms[0].within, L.no_factors
+    near_fold = L.steps(near_terms, False)
+    make_near_pair = pair_builder(dim, resolve((), needs_of(near_terms)[1])[1], features,
+                                  moment_columns(dim, features.velocity_gradient))
+
+    @inline
+    def near(j, r2, S, prm):
+        return within(r2, prm) & (S.kind[j] == FLUID)
+
+    @inline
+    def near_pair(i, j, d, r2, S, prm, own, acc):
+        return near_fold(make_near_pair(own, j, d, r2, FLUID, S, prm)[1], own, prm, (acc, no_factors()))[0]
+
+    return near, near_pair
+
+
+def _wanted(spec):
+    """wants(j, S) of the direct walk: the fluid neighbours (the only ones its terms couple)."""
+    if set().union(*(t.couples for t in spec.terms)) != {FLUID}:
+        raise ValueError(f"{spec.name}: the direct walk takes fluid neighbours only")
+
+    @inline
+    def wants(j, S):
+        return S.kind[j] == FLUID
+
+    return wants
 
 
 def _rest(spec, L):

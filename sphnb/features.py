@@ -8,10 +8,27 @@ cache keeps it between processes.
 """
 from typing import NamedTuple
 
-from .options import Integrator, Scheme, SurfaceTensionModel, WallModel
+from .options import Integrator, Scheme, WallModel
+from .physics.csf import CSF
+from .physics.pairwise import PAIRWISE
+from .physics.surface_tension import NONE
 
 NO_WALL = 0  # every axis periodic: no tank walls at all
 NO_SURFACE_TENSION = 0
+#: the surface-tension model objects, by the value of their options.SurfaceTensionModel member
+TENSION_MODELS = {int(model.choice): model for model in (PAIRWISE, CSF)}
+
+
+def tension_model(choice):
+    """The model object of a surface-tension choice (a SurfaceTensionModel member or its value;
+    NO_SURFACE_TENSION gives the model of no surface tension)."""
+    return TENSION_MODELS.get(int(choice), NONE)
+
+
+def case_tension(case):
+    """The surface-tension model a case runs with (none where sigma = 0)."""
+    ph = case.physics
+    return tension_model(ph.surface_tension_model) if ph.surface_tension > 0.0 else NONE
 
 
 class Features(NamedTuple):
@@ -19,7 +36,7 @@ class Features(NamedTuple):
     scheme: int = int(Scheme.RIEMANN_RECONSTRUCTED)
     artificial_viscosity: bool = True
     laminar_viscosity: bool = False
-    surface_tension: int = NO_SURFACE_TENSION  # or SurfaceTensionModel.PAIRWISE / CSF
+    surface_tension: int = NO_SURFACE_TENSION  # or the value of a SurfaceTensionModel member
     xsph: bool = False
     wall: int = int(WallModel.DUMMY)  # or REPULSIVE, or NO_WALL
     shepard: bool = True
@@ -41,19 +58,17 @@ class Features(NamedTuple):
         return self.scheme == Scheme.RIEMANN_RECONSTRUCTED
 
     @property
+    def tension(self):
+        """The surface-tension model object (physics.surface_tension)."""
+        return tension_model(self.surface_tension)
+
+    @property
     def volume_moments(self):
-        """The step runs passes.volume_moments: colour gradient and div r (CSF normals,
-        shifting's free surface), the kernel correction B_i, and grad v_i for the reconstructed
-        Riemann solver."""
-        return self.csf or bool(self.shifting) or bool(self.kernel_correction) or self.velocity_gradient
-
-    @property
-    def pairwise(self):
-        return self.surface_tension == SurfaceTensionModel.PAIRWISE
-
-    @property
-    def csf(self):
-        return self.surface_tension == SurfaceTensionModel.CSF
+        """The step runs passes.volume_moments: colour gradient and div r (the surface-tension
+        model's normals, shifting's free surface), the kernel correction B_i, and grad v_i for
+        the reconstructed Riemann solver."""
+        return (self.tension.needs_moments or bool(self.shifting) or bool(self.kernel_correction)
+                or self.velocity_gradient)
 
     def tag(self):
         """A short stable text naming this feature set (cache keys, messages)."""

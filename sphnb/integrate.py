@@ -39,7 +39,6 @@ from typing import NamedTuple
 import numba as nb
 import numpy as np
 
-from .features import NO_WALL
 from .grid import SIDE, cell_index, make_sorter, wrap_into_period
 from .loops import LISTS, disk_cached, parallel_jit
 from .options import FLUID, REMOVED, WallModel
@@ -382,14 +381,14 @@ def make_integrator(passes, cache=True):
     DIM = features.dim
     DUMMY = features.wall == WallModel.DUMMY
     SHEPARD = bool(features.shepard)
-    CSF = features.csf
+    SURFACE_FORCE = features.tension.force_pass(DIM, ()) is not None
     MOMENTS = features.volume_moments
     VERLET = features.verlet
     fluid_rates = passes.fluid_rates
     wall_state = passes.wall_state
     shepard_density = passes.shepard_density
     volume_moments = passes.volume_moments
-    csf_acceleration = passes.csf_acceleration
+    surface_force = getattr(passes, "surface_force", None)
     momentum_rates = passes.momentum_rates
     # Verlet's continuity pass visits each pair once (sphnb.loops.pair_once_pass): 0.72 to 0.80 of
     # the gather pass's time on the splash at 1 and 2 threads. Its moments and momentum passes stay
@@ -415,8 +414,8 @@ def make_integrator(passes, cache=True):
     def prepare(P, W, prm, g, nbr):
         """What the pair loops read besides the particles' own state: the dummy-wall state (the
         fluid's Tait pressure and sound speed are already current: the kicks and `initialise`
-        compute them) and, for CSF, shifting or the kernel correction, the colour gradient,
-        div r and B_i."""
+        compute them) and, where the surface-tension model, shifting or the kernel correction
+        read them, the volume moments."""
         S = fields(P, W)
         if DUMMY:
             wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
@@ -432,8 +431,8 @@ def make_integrator(passes, cache=True):
             momentum_rates(S, prm, g, (P.acc, P.xsph), nbr)
         else:
             fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
-        if CSF:
-            csf_acceleration(S, prm, g, (P.acc,), nbr)
+        if SURFACE_FORCE:
+            surface_force(S, prm, g, (P.acc,), nbr)
 
     @jit
     def continuity(P, W, prm, g, nbr):

@@ -4,17 +4,16 @@
 cheaply as a local, and its values never cause a recompilation. Vectors are stored per
 axis (gx, gy, gz; gz = 0 in 2-D), because numba's parallel loops cannot take a named
 tuple that holds tuples; `physics.balance.gravity(prm, dim)` puts them together again. Each constant is computed here once, by the term that owns it: B by
-`physics.eos`, a_D by `physics.kernel`, the pair strength by `physics.surface_tension`.
+`physics.eos`, a_D by `physics.kernel`, the surface-tension numbers by the case's model
+(physics.surface_tension).
 """
 from typing import NamedTuple
 
-import numba as nb
 
-from .options import SurfaceTensionModel
+from .features import case_tension
 from .physics.declumping import DECLUMP_DISTANCE
 from .physics.eos import tait_stiffness
 from .physics.kernel import SUPPORT, wendland_c2_constant, wendland_w
-from .physics.surface_tension import csf_applied_sigma
 
 
 class Params(NamedTuple):
@@ -55,7 +54,6 @@ def make_params(case, scene, pair_strength):
     ph = case.physics
     h = float(case.h)
     a_d = wendland_c2_constant(h, case.dimension)
-    csf = ph.surface_tension_model == SurfaceTensionModel.CSF
     return Params(
         h=h,
         a_d=a_d,
@@ -74,9 +72,7 @@ def make_params(case, scene, pair_strength):
         beta=float(ph.beta),
         mu=float(ph.viscosity),
         xsph=float(ph.xsph),
-        pair_strength=0.0 if csf else float(pair_strength),
-        pair_range=float(ph.surface_tension_range * h),
-        csf_sigma=float(csf_applied_sigma(ph.surface_tension)) if csf else 0.0,
+        **case_tension(case).params(case, pair_strength),
         lj_r0=float(scene.repulsive_r0),
         lj_d=float(scene.repulsive_strength),
         shift_strength=float(ph.shifting * h * case.reference_speed),

@@ -10,7 +10,8 @@ into loop forms (sphnb.compose) and wrapped by the CPU shells (sphnb.loops).
     momentum_rates    dv/dt and u (Verlet's first pass)             out = (acc, xsph)
     continuity_rates  drho/dt                                       out = (drho,)
     fluid_rates       both in one sweep (predictor-corrector)       out = (drho, acc, xsph)
-    csf_acceleration  adds the continuum surface force to dv/dt     out = (acc,)
+    surface_force     the surface-tension model's own force, added  out = (acc,)
+                      to dv/dt (where the model has one: CSF)
     momentum_once, continuity_once, moments_once
                       the same three with each pair visited once (sphnb.loops.pair_once_pass;
                       the time loop runs continuity in this form), out as above plus, where
@@ -28,10 +29,11 @@ import numpy as np
 from .compose import gather_parts, once_parts
 from .loops import OnceParts, disk_cached, gather_pass, pair_once_pass
 from .scheme import feature_specs, geometry_specs
+from .state import moment_columns
 
 # the compiled name of each pass: (spec, form)
 GATHER = {"momentum_rates": "momentum", "continuity_rates": "continuity", "fluid_rates": "rates",
-          "csf_acceleration": "csf_acceleration"}
+          "surface_force": "surface_force"}
 ONCE = {"momentum_once": "momentum", "continuity_once": "continuity", "moments_once": "volume_moments"}
 OUTPUT_ARRAYS = {"momentum": 2, "continuity": 1, "volume_moments": 1}
 
@@ -61,6 +63,26 @@ class Passes:
         self.scratch_columns = scratch_columns
         for name, run in compiled.items():
             setattr(self, name, run)
+
+    @staticmethod
+    def fields(particles, work):
+        """The Fields of a state's particles and work buffers."""
+        return Fields(particles.x, particles.v, particles.rho, work.p, work.c, particles.m, particles.kind, work.cell,
+                      work.cell_start, work.moments)
+
+    def colour_gradient(self, state, prm, grid):
+        """Run the moments pass on a (sorted) State: (g_i (N, dim), div r_i (N,)), views into its
+        moments buffer, which the next step fills anew anyway."""
+        work = state.work
+        self.volume_moments(self.fields(state.particles, work), prm, grid, (work.moments,), work.nbr)
+        col = moment_columns(state.dim, self.features.velocity_gradient)
+        return work.moments[:, col.gradient:col.gradient + state.dim], work.moments[:, col.div_r]
+
+    def per_particle(self, name, state, prm, grid):
+        """A gather pass with one value per particle (pair_potential) on a State."""
+        out = np.zeros(state.n)
+        getattr(self, name)(self.fields(state.particles, state.work), prm, grid, (out,), state.work.nbr)
+        return out
 
 
 def _compile(parts, dim, periodic, tag, cache):
@@ -99,7 +121,8 @@ def make_passes(features, cache=True):
     specs = feature_specs(features)
     parts, scratch = {}, {}
     for name, spec_name in GATHER.items():
-        parts[name] = gather_parts(specs[spec_name], features.dim, features)
+        if spec_name in specs:
+            parts[name] = gather_parts(specs[spec_name], features.dim, features)
     if "volume_moments" in specs:
         parts["volume_moments"] = gather_parts(specs["volume_moments"], features.dim, features)
     shared_specs, shared_parts, shared = geometry_passes(geometry_features(features), cache)

@@ -18,11 +18,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from .case import CaseError
+from .features import case_tension
 from .grid import make_grid_spec, wrap_into_period
-from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, SurfaceTensionModel, VelocityField, WallModel
-from .physics.eos import hydrostatic_density, tait_density, tait_stiffness
+from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, VelocityField, WallModel
+from .physics.eos import RHO_HIGH, RHO_LOW, hydrostatic_density, tait_density, tait_stiffness
 from .physics.kernel import SUPPORT
-from .physics.surface_tension import pair_bulk_pressure, pair_strength
 
 
 @dataclass
@@ -242,33 +243,21 @@ def density_at_pressure(case, p):
 
 
 def case_pair_strength(case):
-    """The pairwise strength s of the case's sigma (0 with CSF or without surface tension)."""
-    ph = case.physics
-    if ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
-        return 0.0
-    return pair_strength(ph.surface_tension, ph.surface_tension_calibration, case.lattice.kind,
-                         case.lattice.spacing, case.particle_area, ph.surface_tension_range * case.h)
+    """The pairwise strength s of the case's sigma (0 for the other models and without surface
+    tension)."""
+    return case_tension(case).strength(case)
 
 
 def cohesion_pressure(case):
-    """The equation-of-state pressure that holds off the pairwise model's cohesion in a body at
-    rest: minus the pairs' share of the bulk pressure (physics.surface_tension.pair_bulk_pressure;
-    docs/method.md, "Starting at rest in equilibrium"); 0 for the other models.
-    Started at rho0, a pairwise body has nothing to hold its cohesion: it contracts and rings."""
-    ph = case.physics
-    if ph.surface_tension <= 0.0 or ph.surface_tension_model != SurfaceTensionModel.PAIRWISE:
-        return 0.0
-    return -pair_bulk_pressure(case_pair_strength(case), case.lattice.kind, case.lattice.spacing,
-                               case.particle_area, ph.surface_tension_range * case.h)
+    """The equation-of-state pressure that holds off the surface-tension model's cohesion in a
+    body at rest (the pairwise model's; 0 for the others)."""
+    return case_tension(case).cohesion_pressure(case)
 
 
 def droplet_pressure(case, droplet):
     """The equation-of-state pressure of a droplet at rest in mechanical equilibrium: its
     Laplace pressure sigma (d - 1) / R plus the cohesion pressure (0 without surface tension)."""
-    ph = case.physics
-    if ph.surface_tension <= 0.0:
-        return 0.0
-    return ph.surface_tension * (case.dimension - 1) / droplet.radius + cohesion_pressure(case)
+    return case_tension(case).start_pressure(case, droplet.radius)
 
 
 def droplet_density(case, droplet):
@@ -278,8 +267,39 @@ def droplet_density(case, droplet):
     return float(density_at_pressure(case, droplet_pressure(case, droplet)))
 
 
+def _g(x):
+    return f"{x:.6g}"
+
+
+def check_start_pressures(case):
+    """Refuse, in one line, a body whose equilibrium start (a droplet's Laplace pressure, and the
+    pairwise model's cohesion pressure in droplets and blocks that are not hydrostatic) needs a
+    density outside the run's sane bounds: the first step would stop."""
+    rho0 = case.physics.rho0
+
+    def sane(rho):
+        return math.isfinite(rho) and RHO_LOW * rho0 <= rho <= RHO_HIGH * rho0
+
+    bounds = f"outside the run's sane bounds {RHO_LOW:g} to {RHO_HIGH:g} rho0: lower the surface tension or raise physics.c0"
+    cohesion = cohesion_pressure(case)
+    rho = float(density_at_pressure(case, cohesion))
+    if cohesion != 0.0 and not sane(rho):
+        raise CaseError(f"{case.source}: the pairwise surface tension's cohesion pressure (from "
+                        f"physics.surface_tension = {case.physics.surface_tension!r}) is {_g(cohesion)} Pa, which "
+                        f"needs rho = {_g(rho)} kg/m^3 at rest, {bounds}")
+    for i, drop in enumerate(case.droplets):
+        rho = droplet_density(case, drop)
+        if not sane(rho):
+            raise CaseError(f"{case.source}: droplet[{i}]: its equilibrium start pressure (sigma / R from "
+                            f"physics.surface_tension = {case.physics.surface_tension!r} and radius "
+                            f"{drop.radius!r}, plus any pairwise cohesion) is {_g(droplet_pressure(case, drop))} "
+                            f"Pa, which needs rho = {_g(rho)} kg/m^3, {bounds}")
+
+
 def build_scene(case):
-    """All particles of a case: fluid blocks, droplets, then walls."""
+    """All particles of a case: fluid blocks, droplets, then walls (refused in one line where the
+    start cannot be held: check_start_pressures)."""
+    check_start_pressures(case)
     ph = case.physics
     xs, vs, rhos = [], [], []
     for block in case.fluids:

@@ -12,7 +12,7 @@ code. sphnb.passes composes and compiles the specs (gather form, each-pair-once 
     momentum          dv/dt and the position-correction velocity u
     continuity        drho/dt
     rates             both in one sweep (the predictor-corrector)
-    csf_acceleration  the continuum surface force, added to dv/dt
+    surface_force     the surface-tension model's own pass, added to dv/dt (where it has one)
 """
 from .jit import inline
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, WallModel
@@ -24,15 +24,12 @@ from .physics.moments import (
 )
 from .physics.shepard import shepard_density_term
 from .physics.shifting import shifting_term
-from .physics.surface_tension import (
-    CSF_NORMAL_THRESHOLD, csf_term, has_valid_normal, pair_potential_term, pairwise_force_term,
-)
+from .physics.pairwise import pair_potential_term
 from .physics.viscosity import artificial_viscosity_term, laminar_viscosity_term
 from .physics.walls import dummy_wall_state_term, repulsive_wall_term
 from .physics.xsph import xsph_term
 from .state import moment_columns
 from .terms import FINISH_ZERO, FLAG, MATRIX, VECTOR, Channel, Output, PassSpec
-from .vec import load, norm2
 
 ALL_KINDS = (FLUID, DUMMY_WALL, REPULSIVE_WALL)
 
@@ -122,7 +119,7 @@ def momentum_terms(features):
     """The forces on a fluid particle and its position-correction velocity, in the order their
     sums are added: the pressure force with artificial viscosity on the kernel gradient, laminar
     viscosity, the repulsive boundary, XSPH, shifting and declumping, then gravity and the
-    pairwise surface force."""
+    surface-tension model's terms (the pairwise force)."""
     dim = features.dim
     terms = [pressure_term(bool(features.kernel_correction))]
     if features.artificial_viscosity:
@@ -138,9 +135,7 @@ def momentum_terms(features):
     if features.declumping:
         terms.append(declumping_term())
     terms.append(gravity_term(dim))
-    if features.pairwise:
-        terms.append(pairwise_force_term())
-    return terms
+    return terms + features.tension.momentum_terms(dim)
 
 
 def rate_specs(features):
@@ -156,26 +151,12 @@ def rate_specs(features):
     return {s.name: s for s in (momentum, continuity, rates)}
 
 
-# ------------------------------------------------------------------ the continuum surface force
-
-
-def csf_spec(features):
-    dim = features.dim
-
-    @inline
-    def has_normal(i, S, prm):
-        g_min = CSF_NORMAL_THRESHOLD / prm.h
-        return S.kind[i] == FLUID and norm2(load(S.moments, i, dim)) > g_min * g_min
-
-    channels = (Channel("csf_num"), Channel("csf_den"), Channel("csf_den_t"), Channel("accel", VECTOR))
-    return PassSpec("csf_acceleration", has_normal, channels, (Output("accel", 0, add=True),), (csf_term(dim),),
-                    present=present_kinds(features), accepts=has_valid_normal)
-
-
 def feature_specs(features):
     """The passes whose terms depend on the feature set."""
     specs = rate_specs(features)
-    specs["csf_acceleration"] = csf_spec(features)
+    force = features.tension.force_pass(features.dim, present_kinds(features))
+    if force is not None:
+        specs[force.name] = force
     if features.velocity_gradient:  # replaces the geometry's moments pass
         specs["volume_moments"] = moments_spec(features.dim, True)
     return specs

@@ -18,10 +18,10 @@ import numpy as np
 from . import references as ref
 from .case import load_case
 from .diagnostics import nearest_distance
-from .options import FLUID, SurfaceTensionModel
+from .features import case_tension
+from .options import FLUID
 from .output import list_frames, read_frame
 from .physics.eos import hydrostatic_density, tait_pressure, tait_stiffness
-from .physics.surface_tension import pair_force_values
 
 G = ref.G
 
@@ -198,24 +198,6 @@ def _droplet_centroid(f, mask):
     return (m @ f["x"][mask]) / m.sum()
 
 
-def pair_virial_pressure(f, mask, case, strength):
-    """Mechanical pressure of the pairwise cohesion at the particles in `mask`:
-    P_i = (rho_i / m_i) (1 / 2d) sum_j r_ij F(r_ij), F = s cos(3 pi r / 2R) (d = 2).
-
-    With pairwise surface tension the EOS pressure balances the cohesion as
-    well as the curvature, so the mechanical pressure jump is p + P_pair."""
-    fl = _fluid(f)
-    xs = f["x"][fl]
-    range_r = case.physics.surface_tension_range * case.h
-    out = []
-    for i in np.flatnonzero(mask[fl]):
-        r = np.linalg.norm(xs - xs[i], axis=1)
-        near = (r > 0) & (r < range_r)
-        virial = np.sum(r[near] * pair_force_values(r[near], range_r, strength))
-        out.append(f["rho"][fl][i] / f["m"][fl][i] * virial / 4.0)
-    return np.asarray(out)
-
-
 def laplace_metrics(path, case):
     """sigma recovered from the pressure jump dp = (d - 1) sigma / R (sigma / R in 2-D, 2 sigma / R
     in 3-D) and the spurious speed.
@@ -266,8 +248,9 @@ def laplace_metrics(path, case):
     p_eos = mean_p(f, core)
     dp_virial = p_eos
     strength = float(read_run_attrs(path).get("pair_strength", 0.0))
-    if case.physics.surface_tension_model == SurfaceTensionModel.PAIRWISE and strength > 0 and np.any(core):
-        dp_virial = p_eos + float(np.mean(pair_virial_pressure(f, core, case, strength)))
+    if strength > 0 and np.any(core):  # the pairwise model's share of the mechanical pressure
+        virial = case_tension(case).virial_pressure(f["x"][fl], f["rho"][fl], f["m"][fl], core[fl], case, strength)
+        dp_virial = p_eos + float(np.mean(virial))
     sigma = case.physics.surface_tension
     dp = float(np.mean(dps)) if dps else math.nan
     finite = [p for p in drop_p if math.isfinite(p)]

@@ -265,37 +265,26 @@ def test_outflow_stop_names_the_particle_and_remove_goes_on(tmp_path):
     assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
 
 
-def test_a_run_loads_its_code_from_the_cache_the_child_wrote(tmp_path, monkeypatch):
-    """`sphnb run` and `resume` compile a feature set in a child process (sphnb.solver.
-    compile_in_child) and then load it from numba's disk cache, because fastmath's
-    reassociation makes code compiled in the process and the same code loaded from the cache
-    round differently (a 50^2 Taylor-Green vortex: 0.164478 against 0.164095). Once the child
-    has left its marker, no child is started again; the marker names the feature set."""
-    from sphnb import solver
+def test_a_run_marks_its_feature_set_compiled(tmp_path):
+    """After a run, its feature set counts as compiled (sphnb.compiled: the command line then no
+    longer says it compiles); the marker names the feature set and these sources."""
+    from sphnb import compiled
     from sphnb.case import load_case
     from sphnb.features import features_for
 
-    case = load_case(SPLASH, overrides=COARSE_SPLASH)
-    marker = solver._cache_marker(features_for(case))
-    other = solver._cache_marker(features_for(load_case(SPLASH, overrides=[*COARSE_SPLASH, "physics.xsph=0"])))
-    assert marker != other and marker.name.startswith("sphnb-warm-")
-    assert solver.compile_in_child(case)  # compiles in a child the first time, or finds the marker
-    assert marker.exists()
-
-    def no_child(*args, **kwargs):
-        raise AssertionError("a child process was started for a feature set already in the cache")
-
-    monkeypatch.setattr(solver.subprocess, "run", no_child)
-    assert solver.compile_in_child(case)
+    features = features_for(load_case(SPLASH, overrides=COARSE_SPLASH))
+    other = features_for(load_case(SPLASH, overrides=[*COARSE_SPLASH, "physics.xsph=0"]))
+    assert compiled._marker(features) != compiled._marker(other)
     r = invoke("run", SPLASH, *COARSE, "--end-time", "0.001", "--out", tmp_path / "r", "--quiet")
     assert r.exit_code == 0, r.output
+    assert compiled.is_compiled(features) and compiled._marker(features).exists()
 
 
 @pytest.mark.slow
 def test_a_first_run_on_a_cold_cache_matches_a_warm_rerun_bit_for_bit(tmp_path):
-    """A fresh numba cache: the first `sphnb run` compiles (in its child), the second loads;
-    both end in the same state, bit for bit. Before compile_in_child the first run executed
-    the code it had compiled itself and differed from every later run in the last bits."""
+    """A fresh numba cache: the first `sphnb run` compiles its code in its own process, the
+    second loads it from the cache; both end in the same state, bit for bit (sphnb.jit binds
+    every call to its caller's own copy of the callee)."""
     env = dict(os.environ, NUMBA_CACHE_DIR=str(tmp_path / "cache"))
     args = ["run", SPLASH, *COARSE, "--set", "output.times=[]", "--end-time", "0.05", "--threads", "1", "--quiet"]
     states = []

@@ -1,4 +1,4 @@
-"""Continuum surface force (passes.colour_gradient, passes.csf_acceleration): static-droplet Laplace test.
+"""Continuum surface force (physics.csf, the pass surface_force): static-droplet Laplace test.
 
 A 2-D droplet of radius R at rest in a fully periodic box (no walls, no gravity)
 has the interior pressure sigma / R above the free surface (p = 0 outside). The
@@ -12,7 +12,7 @@ import pytest
 
 from sphnb.case import parse_case
 from sphnb.output import read_frame
-from sphnb.physics.surface_tension import CSF_FREE_SURFACE_FACTOR
+from sphnb.physics.csf import CSF, CSF_FREE_SURFACE_FACTOR
 from sphnb.solver import Simulation
 from sphnb.state import moment_columns
 
@@ -89,7 +89,7 @@ def test_csf_turns_the_pair_force_off(tmp_path):
     sim.run()
     assert sim.prm.pair_strength == 0.0 and sim.prm.csf_sigma == pytest.approx(CSF_FREE_SURFACE_FACTOR * SIGMA)
     assert math.isinf(sim.limits["pair stiffness"]) and math.isfinite(sim.limits["capillary"])
-    assert sim.features.csf and not sim.features.pairwise
+    assert sim.features.tension is CSF
     col = moment_columns(sim.case.dimension, sim.features.velocity_gradient)
     moments = sim.state.work.moments  # the colour gradient g_i and div r_i of the last evaluation
     g = np.linalg.norm(moments[:, col.gradient:col.gradient + sim.case.dimension], axis=1)

@@ -10,7 +10,8 @@ from sphnb.case import parse_case
 from sphnb.options import FLUID
 from sphnb.physics.eos import tait_elastic_energy, tait_pressure
 from sphnb.plots import time_series
-from sphnb.solver import Simulation, SimulationError
+from sphnb.monitors import SimulationError
+from sphnb.solver import Simulation
 
 DROPLET = """
 [case]

@@ -5,7 +5,7 @@ import pytest
 from sphnb.options import FLUID
 from sphnb.physics.eos import tait_pressure, tait_stiffness
 from sphnb.scene import build_scene, case_pair_strength, cohesion_pressure
-from sphnb.validation import pair_virial_pressure
+from sphnb.features import case_tension
 
 from conftest import case_from
 
@@ -27,8 +27,9 @@ def test_a_droplet_starts_with_the_laplace_pressure_in_its_core(model, settings)
     ph = case.physics
     p = tait_pressure(scene.rho, ph.rho0, tait_stiffness(ph.rho0, ph.c0, ph.gamma), ph.gamma)
     core = fluid & (np.linalg.norm(scene.x - np.asarray(drop.centre), axis=1) < 0.5 * drop.radius)
-    frame = {"x": scene.x, "m": scene.m, "rho": scene.rho, "kind": scene.kind}
-    virial = pair_virial_pressure(frame, core, case, case_pair_strength(case)) if model == "pairwise" else 0.0
+    virial = case_tension(case).virial_pressure(scene.x[fluid], scene.rho[fluid], scene.m[fluid], core[fluid], case,
+                                                case_pair_strength(case))
+    virial = virial if model == "pairwise" else 0.0
     laplace = ph.surface_tension / drop.radius
     assert np.mean(p[core] + virial) == pytest.approx(laplace, abs=0.01 * laplace)
     if model == "pairwise":

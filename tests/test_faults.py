@@ -2,7 +2,6 @@
 file-system failures give one line and keep what was written, and no case file,
 however mangled, gets past the loader with anything but a clean error."""
 import errno
-import math
 import tomllib
 import traceback
 
@@ -129,14 +128,15 @@ def _scaled(doc, factor):
 
 
 def _loads_cleanly(text, overrides=()):
-    """parse_case gives a Case whose scene builds with finite values, or a CaseError of one line."""
+    """parse_case gives a Case whose scene builds with finite values, or one of the two (the
+    loader, or the scene's equilibrium start) gives a CaseError of one line."""
     try:
         case = parse_case(text, source="fuzz.toml", overrides=overrides)
+        scene = build_scene(case)  # a case that validates must also build, or refuse its start
     except CaseError as err:
         msg = str(err)
         assert msg and "\n" not in msg and "Traceback" not in msg
         return False
-    scene = build_scene(case)  # a case that validates must also build
     for name in ("x", "v", "rho", "m"):
         assert np.all(np.isfinite(getattr(scene, name))), name
     return True

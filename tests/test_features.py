@@ -17,7 +17,7 @@ from sphnb.features import features_for
 from sphnb.options import FLUID
 from sphnb.passes import Fields, make_passes
 from sphnb.physics.eos import tait_pressure, tait_sound_speed
-from sphnb.physics.surface_tension import _COS_EVEN
+from sphnb.physics.pairwise import _COS_EVEN
 from sphnb.solver import Simulation
 
 from conftest import COARSE_SPLASH, case_from

@@ -82,7 +82,7 @@ def test_surface_force_polynomial_matches_the_cosine():
     """The pair force evaluates cos(1.5 pi r/R) by a Chebyshev polynomial (physics.py)."""
     import math
 
-    from sphnb.physics.surface_tension import pair_surface_force
+    from sphnb.physics.pairwise import pair_surface_force
 
     for r in np.linspace(0.0, 0.999, 500):
         assert pair_surface_force(r, 1.0, 2.0) == pytest.approx(2.0 * math.cos(1.5 * math.pi * r), abs=1e-14)
@@ -148,7 +148,6 @@ def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
     with no artificial viscosity or Shepard steps to help (the feature set of the diffusion test's
     reference run, so the suite compiles it once). The same run checks the velocity gradient it
     reconstructs with: second-order accurate for a smooth shear."""
-    from sphnb.diagnostics import volume_moments
     from sphnb.state import moment_columns
 
     case = case_from("validation/pressurised_box", "physics.scheme=riemann-reconstructed", "time.end=0.3",
@@ -162,7 +161,7 @@ def test_the_reconstructed_riemann_solver_holds_a_nudged_box_at_rest(tmp_path):
     k = 2 * np.pi / case.tank.width
     s.v[:, 0] = 0.1 * np.sin(k * s.x[:, 1])  # v_x(y): d v_x / d y = 0.1 k cos(k y)
     s.v[:, 1] = 0.0
-    volume_moments(s.particles, s.work, sim.prm, sim.passes, sim.grid_params)
+    sim.passes.colour_gradient(s, sim.prm, sim.grid_params)  # the moments pass, grad v_i included
     col = moment_columns(2, True)
     grad = s.work.moments[:, col.velocity_gradient:col.velocity_gradient + 4]
     exact = 0.1 * k * np.cos(k * s.x[:, 1])

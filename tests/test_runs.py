@@ -7,7 +7,8 @@ import pytest
 from sphnb.case import parse_case
 from sphnb.options import FLUID
 from sphnb.output import list_frames, load_checkpoint, read_frame
-from sphnb.solver import Simulation, SimulationError
+from sphnb.monitors import SimulationError
+from sphnb.solver import Simulation
 
 from conftest import COARSE_SPLASH, CONFIGS, assert_momentum_conserved, case_from, same_state
 

@@ -14,7 +14,7 @@ from sphnb.grid import brute_force_pairs, grid_pairs, make_grid_spec
 from sphnb.options import DUMMY_WALL, FLUID, LatticeKind
 from sphnb.output import list_frames, load_checkpoint, read_frame
 from sphnb.physics.kernel import wendland_c2_constant, wendland_dw_over_r, wendland_w
-from sphnb.physics.surface_tension import (
+from sphnb.physics.pairwise import (
     MEAN_FIELD_3D, lattice_offsets, sigma_per_strength_lattice, sigma_per_strength_mean_field, unit_potential)
 from sphnb.scene import build_scene
 from sphnb.solver import Simulation

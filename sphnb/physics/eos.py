@@ -5,10 +5,14 @@
 p_b is the constant background pressure of closed flows (0 with a free surface).
 `tait_stiffness` is the only place where B is computed.
 """
-import numba as nb
 import numpy as np
 
 from ..jit import term as jit
+
+# sane density bounds, as ratios to rho0: a weakly compressible fluid beyond them has left the
+# range the equation of state was chosen for (the run's health checks stop it, and a start that
+# needs such a density is refused)
+RHO_LOW, RHO_HIGH = 0.7, 1.5
 
 
 def tait_stiffness(rho0, c0, gamma):

@@ -8,7 +8,6 @@ The dimension enters only through a_D.
 """
 import math
 
-import numba as nb
 
 from ..jit import term
 import numpy as np

@@ -5,7 +5,6 @@ right one; U_L = v_i . n, U_R = v_j . n, and U_L - U_R > 0 means the pair approa
 The solvers return the interface pressure p* and normal velocity u*; the interface
 velocity is the density-weighted pair average with its normal part replaced by u*.
 """
-import numba as nb
 
 from ..vec import axpy, dot, scale, add
 from .correction import matvec

@@ -13,7 +13,6 @@ free-surface factor times sigma).
 """
 import math
 
-import numba as nb
 
 from ..jit import term as jit
 
