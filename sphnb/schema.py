@@ -2,13 +2,14 @@
 and meaning, written once.
 
 sphnb.case reads every key through this table (defaults, ranges and choices come from
-here only), and the tables of the README's "Case file reference" are generated from it
-by :func:`reference_table`; tests/test_case.py checks that the two agree.  Conditions
+here only), and the key tables of docs/case-file.md (its "Sections") are generated from
+it by :func:`reference_table`; tests/test_case.py checks that the two agree.  Conditions
 that involve other keys (a body inside the tank, ``h`` against the lattice) are checked
 by sphnb.case; a key's ``note`` says them in words for the reference, and it never
 repeats a number of this table.
 
-Run ``python -m sphnb.schema`` to print the reference tables.
+Run ``python -m sphnb.schema`` to print the reference tables. The meaning texts are
+written for docs/case-file.md: their links are relative to docs/.
 """
 
 from __future__ import annotations
@@ -154,8 +155,8 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "hold at least 2.5 kernel supports)"),
         Key("free_slip", "boolean", True,
             "dummy walls: the pair states see v_i mirrored in the wall (free slip) instead of -v_i (no slip); "
-            "with no slip the limited Riemann solver dragged the Martin & Moyce column at the wall and the "
-            "dam break failed at a/dx = 80 (see docs/validation.md). Laminar viscosity keeps the no-slip image"),
+            "with no slip the limited Riemann solver drags the Martin & Moyce column at the wall (see "
+            "[validation](validation.md#dam-break)). Laminar viscosity keeps the no-slip image"),
         Key("outflow", "choice", Outflow.STOP,
             "a fluid particle that leaves the domain (over a side wall's top, or out of the grid, which "
             "reaches twice the tank's height): `stop` ends the run with a message naming it; `remove` takes "
@@ -218,7 +219,8 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("gamma", "number", 7.0, "Tait exponent", Range(1, 10)),
         Key("c0", "speed", Derived('`"auto"`'), "reference sound speed (m/s)", POSITIVE),
         Key("gravity", "vector", (0.0, -9.81), "gravitational acceleration (m/s^2); [0, 0, -9.81] in 3-D"),
-        Key("scheme", "choice", Scheme.RIEMANN_RECONSTRUCTED, "pair pressure and velocity (see [Method](#method))",
+        Key("scheme", "choice", Scheme.RIEMANN_RECONSTRUCTED,
+            "pair pressure and velocity (see [Method](method.md#pair-states))",
             choices=(Scheme.RIEMANN_RECONSTRUCTED, Scheme.RIEMANN_LIMITED, Scheme.RIEMANN, Scheme.CLASSIC)),
         Key("alpha", "number", 0.02, "Monaghan artificial viscosity, linear term", Range(0, 5)),
         Key("beta", "number", 0.0, "Monaghan artificial viscosity, quadratic term", Range(0, 10)),
@@ -230,7 +232,7 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("surface_tension", "number", 0.0, "surface tension coefficient sigma (N/m); 0 is off", NON_NEGATIVE),
         Key("surface_tension_model", "choice", SurfaceTensionModel.PAIRWISE,
             "the paper's pair force, or a continuum surface force (colour gradient, curvature; see "
-            "[validation](docs/validation.md))", choices=tuple(SurfaceTensionModel)),
+            "[validation](validation.md#static-droplet-laplace))", choices=tuple(SurfaceTensionModel)),
         Key("surface_tension_range", "number", 1.0, "range R of the pair force, in units of h",
             Range(0, 2, lo_open=True)),
         Key("surface_tension_calibration", "choice", Calibration.LATTICE,
@@ -261,8 +263,9 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
     "time": (
         Key("end", "number", REQUIRED, "end time (s)", POSITIVE),
         Key("cfl", "number", 0.6,
-            "coefficient of the acoustic time-step limit; measured stable to 0.8 (dam break) and 0.9 (splash) with "
-            "the Verlet integrator, 0.35 and 0.4 with the predictor-corrector (use 0.3 there)",
+            "coefficient of the acoustic time-step limit; measured stable to 0.7 (dam break) and 0.8 (splash) with "
+            "the Verlet integrator and the default scheme (0.8 and 0.9 with `riemann-limited`), 0.35 and 0.4 with "
+            "the predictor-corrector and `riemann-limited` (use 0.3 there)",
             Range(0, 1, lo_open=True)),
         Key("dt", "number", 0.0,
             "fixed time step (s); 0 is adaptive. A fixed step above the stable step at the start is refused "
@@ -273,7 +276,7 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "`predictor-corrector`: kick-drift-kick with one evaluation of all rates per step, the rates at a "
             "predicted state; `verlet`: Stormer-Verlet on density and velocity, a momentum pass at the half-step "
             "density and a continuity pass with the new velocity (two lighter passes per step; see "
-            "[Method](docs/method.md#integrator))", choices=tuple(Integrator)),
+            "[Method](method.md#integrator))", choices=tuple(Integrator)),
     ),
     "output": (
         Key("directory", "string", Derived('`"runs/<name>"`'),
@@ -367,7 +370,7 @@ def _cell(text: str) -> str:
 
 
 def reference_table(section: str) -> str:
-    """The Markdown table of a section for the README's "Case file reference"."""
+    """The Markdown table of a section for docs/case-file.md ("Sections")."""
     rows = [REFERENCE_COLUMNS] + [reference_row(k) for k in SECTIONS[section]]
     lines = ["|" + "|".join(f" {_cell(c)} " if c else " " for c in row) + "|" for row in rows]
     lines.insert(1, "|" + "---|" * len(REFERENCE_COLUMNS))

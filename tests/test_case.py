@@ -424,7 +424,7 @@ def test_case_is_frozen(splash_text):
 
 # -- the schema: defaults, ranges and choices in one place ----------------------
 
-README = Path(__file__).resolve().parents[1] / "README.md"
+CASE_FILE_DOC = Path(__file__).resolve().parents[1] / "docs" / "case-file.md"
 #: the schema's sections as the resolved case holds them (one entry of each array)
 RESOLVED = {
     "case": lambda c: c, "tank": lambda c: c.tank, "lattice": lambda c: c.lattice,
@@ -433,11 +433,11 @@ RESOLVED = {
 }
 
 
-def readme_reference_tables():
-    """The tables of README.md's "Case file reference", as {section: [row cells]}: a table
+def case_file_reference_tables():
+    """The key tables of docs/case-file.md's "Sections", as {section: [row cells]}: a table
     belongs to the section named in backticks by the ### heading above it."""
-    text = README.read_text(encoding="utf-8")
-    reference = text.split("\n## Case file reference\n", 1)[1].split("\n## ", 1)[0]
+    text = CASE_FILE_DOC.read_text(encoding="utf-8")
+    reference = text.split("\n## Sections\n", 1)[1].split("\n## ", 1)[0]
     tables, section = {}, None
     for line in reference.splitlines():
         if line.startswith("### "):
@@ -449,18 +449,18 @@ def readme_reference_tables():
     return tables
 
 
-def test_readme_tables_match_the_schema():
-    """Every README case-file table lists its section's keys, and its cells say what the schema
-    says; regenerate a table with sphnb.schema.reference_table (python -m sphnb.schema)."""
-    tables = readme_reference_tables()
+def test_case_file_tables_match_the_schema():
+    """Every case-file table of docs/case-file.md lists its section's keys, and its cells say what
+    the schema says; regenerate a table with sphnb.schema.reference_table (python -m sphnb.schema)."""
+    tables = case_file_reference_tables()
     assert set(tables) == set(SECTIONS)
     for section, (header, rule, *rows) in tables.items():
         assert tuple(header) == REFERENCE_COLUMNS and set("".join(rule)) == {"-"}, section
         documented = {row[0].strip("`"): row for row in rows}
-        assert set(documented) == set(SCHEMA[section]), f"README [{section}]: keys"
+        assert set(documented) == set(SCHEMA[section]), f"docs/case-file.md [{section}]: keys"
         for spec in SECTIONS[section]:
-            for column, readme, schema in zip(REFERENCE_COLUMNS, documented[spec.name], reference_row(spec)):
-                assert readme == schema, f"README [{section}] {spec.name}, column {column}"
+            for column, doc, schema in zip(REFERENCE_COLUMNS, documented[spec.name], reference_row(spec)):
+                assert doc == schema, f"docs/case-file.md [{section}] {spec.name}, column {column}"
 
 
 def test_reference_cells():
@@ -557,9 +557,17 @@ def test_taylor_green_pressure_below_the_stiffness():
 
 def test_a_surface_tension_the_start_cannot_hold_is_refused(splash_text):
     """A droplet starts at the Tait density of its Laplace pressure (plus the pairwise cohesion):
-    a sigma that needs a density beyond the run's sane bounds, or no finite one, is refused at
-    load time (hypothesis found 1e308 building a scene with rho = inf)."""
-    raises(splash_text, r"cohesion pressure \(from physics\.surface_tension = 1e\+308\) is inf Pa.*"
-                        r"outside the run's sane bounds 0\.7 to 1\.5 rho0", overrides=["physics.surface_tension=1e308"])
-    raises(splash_text, r"droplet\[0\]: its equilibrium start pressure .* is 6\.25e\+06 Pa, which needs rho = 1653\.49",
-           overrides=["physics.surface_tension=1e6", "physics.surface_tension_model=csf"])
+    a sigma that needs a density beyond the run's sane bounds, or no finite one, is refused in
+    one line when the scene is built (hypothesis found 1e308 building a scene with rho = inf)."""
+    from sphnb.scene import build_scene
+
+    def refused(pattern, overrides):
+        case = parse_case(splash_text, source="splash.toml", overrides=overrides)
+        with pytest.raises(CaseError, match=pattern) as info:
+            build_scene(case)
+        assert "\n" not in str(info.value) and str(info.value).startswith("splash.toml: ")
+
+    refused(r"cohesion pressure \(from physics\.surface_tension = 1e\+308\) is inf Pa.*"
+            r"outside the run's sane bounds 0\.7 to 1\.5 rho0", ["physics.surface_tension=1e308"])
+    refused(r"droplet\[0\]: its equilibrium start pressure .* is 6\.25e\+06 Pa, which needs rho = 1653\.49",
+            ["physics.surface_tension=1e6", "physics.surface_tension_model=csf"])
