@@ -105,7 +105,7 @@ def knobs(prm, gp, F):
     and cap; B blends from I at div r = div_lo to M^-1 at div_hi (the reconstruction needs div_hi);
     the cell sides sx, sy."""
     return Knobs(*[F(v) for v in (
-        1.0 / prm.h, prm.h, -5.0 * prm.a_d / prm.h ** 2, prm.a_d, prm.support2, prm.rho0, 0.01 * prm.h ** 2, prm.alpha,
+        1.0 / prm.h, prm.h, -5.0 * prm.a_d / prm.h ** 2, prm.a_d, prm.support2, prm.wall_rho0, 0.01 * prm.h ** 2, prm.alpha,
         prm.beta, prm.gx, prm.gy, prm.pair_strength, prm.pair_range ** 2, 1.0 / prm.pair_range, prm.xsph,
         prm.declump_r2, 1.0 / prm.w_declump, prm.declump_strength, prm.shift_cap, prm.tank_x, prm.tank_y,
         FREE_SURFACE_DIV_R_SHARE * DIM, FULL_SUPPORT_DIV_R_SHARE * DIM, 1.0 / gp.ix, 1.0 / gp.iy)])

@@ -15,7 +15,7 @@ from pathlib import Path
 import numba as nb
 
 from .integrate import make_integrator
-from .loops import SOURCES_DIGEST
+from .jit import SOURCES_DIGEST
 from .passes import make_passes
 from .physics.kernel import wendland_w
 

@@ -26,7 +26,7 @@ import math
 import numpy as np
 
 from .options import FLUID
-from .physics.eos import tait_elastic_energy
+from .physics.eos import RHO0, each_material, tait_elastic_energy
 from .physics.shifting import FREE_SURFACE_DIV_R_SHARE
 
 
@@ -38,19 +38,22 @@ def energy_budget(state, prm, passes, g):
     gravity = np.array([prm.gx, prm.gy, prm.gz][: x.shape[1]])
     kinetic = 0.5 * float(np.sum(m * np.einsum("ij,ij->i", v, v)))
     potential = -float(np.sum(m * (x @ gravity)))
-    elastic = float(np.sum(m * tait_elastic_energy(rho, prm.rho0, prm.b, prm.gamma, prm.p_b)))
+    elastic = 0.0
+    for mat, mine in each_material(state.work.materials, particles.material[f]):
+        elastic += float(np.sum(m[mine] * tait_elastic_energy(rho[mine], mat.rho0, mat.b, mat.gamma, prm.p_b)))
     surface = passes.features.tension.surface_energy(state, prm, passes, g)
     return {"kinetic_energy": kinetic, "potential_energy": potential, "elastic_energy": elastic,
             "surface_energy": surface, "total_energy": kinetic + potential + elastic + surface}
 
 
-def bulk_diagnostics(particles, rho0):
-    """Mass, fluid area (volume in 3-D), centroid, density extremes and the largest speed."""
+def bulk_diagnostics(particles, materials):
+    """Mass, fluid area (volume in 3-D), centroid, density extremes (as ratios to each particle's
+    rho0) and the largest speed."""
     f = particles.kind == FLUID
     m, v, x, rho = particles.m[f], particles.v[f], particles.x[f], particles.rho[f]
     mass = float(np.sum(m))
     centroid = (m @ x) / mass
-    ratio = rho / rho0
+    ratio = rho / materials[particles.material[f], RHO0]
     out = {"mass": mass, "fluid_area": float(np.sum(m / rho))}
     for axis, name in enumerate("xyz"[: x.shape[1]]):
         out[f"centroid_{name}"] = float(centroid[axis])

@@ -10,6 +10,7 @@ from typing import NamedTuple
 
 from .options import Integrator, Scheme, WallModel
 from .physics.csf import CSF
+from .physics.eos import tait_material
 from .physics.pairwise import PAIRWISE
 from .physics.surface_tension import NONE
 
@@ -47,6 +48,7 @@ class Features(NamedTuple):
     free_slip: bool = False
     kernel_correction: bool = False
     integrator: int = int(Integrator.VERLET)
+    materials: int = 1  # the number of materials (physics.eos)
 
     @property
     def verlet(self):
@@ -95,4 +97,11 @@ def features_for(case):
         free_slip=bool(case.tank.free_slip) and not all(periodic) and case.tank.wall == WallModel.DUMMY,
         kernel_correction=bool(ph.kernel_correction),
         integrator=int(case.time.integrator),
+        materials=len(case_materials(case)),
     )
+
+
+def case_materials(case):
+    """The case's materials by id (physics.eos): its one fluid (physics.rho0, c0, gamma) is material 0."""
+    ph = case.physics
+    return (tait_material(ph.rho0, ph.c0, ph.gamma),)

@@ -29,7 +29,7 @@ from typing import NamedTuple
 
 import numba as nb
 
-from .jit import closure, specialise, term
+from .jit import closure, disk_cached, specialise, term
 import numpy as np
 
 from .vec import load, norm2, sub, take, wrap_separation
@@ -242,7 +242,7 @@ def make_sorter(dim):
         cell_start[0] = 0
         return -1, most
 
-    return specialise(counting_sort, f"dim={dim}")
+    return disk_cached(counting_sort, f"grid.counting_sort:dim={dim}")
 
 
 # ------------------------------------------------------------------ the neighbour walk

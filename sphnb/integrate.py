@@ -40,10 +40,11 @@ import numba as nb
 import numpy as np
 
 from .grid import SIDE, cell_index, make_sorter, wrap_into_period
-from .loops import LISTS, disk_cached, parallel_jit
-from .options import FLUID, REMOVED, WallModel
+from .jit import disk_cached
+from .loops import LISTS, parallel_jit
+from .options import FLUID, KINDS, REMOVED, WallModel
 from .passes import Fields
-from .physics.eos import tait_pressure, tait_sound_speed
+from .physics.eos import C0, material_lookup, tait_pressure, tait_sound_speed
 from .physics.timestep import acoustic_limit, force_limit
 from .vec import add, load, norm2, take
 
@@ -93,11 +94,13 @@ class Stepper:
 
 
 @functools.lru_cache(maxsize=None)
-def make_stepper(dim, periodic, cache=True):
-    """The parts of the time loop that depend only on the dimension and the periodic axes:
-    equation of state, sort and reorder, kicks, health checks with the step size. One compilation
-    serves every feature set of that geometry."""
+def make_stepper(dim, periodic, materials=1, cache=True):
+    """The parts of the time loop that depend only on the dimension, the periodic axes and the
+    number of materials: equation of state, sort and reorder, kicks, health checks with the step
+    size. One compilation serves every feature set of that geometry."""
     DIM = dim
+    material = material_lookup(materials)
+    ONE_MATERIAL = materials == 1
     VERTICAL = DIM - 1  # gravity's axis: y in 2-D, z in 3-D
     PERIODIC = tuple(periodic)
     counting_sort = make_sorter(DIM)
@@ -106,19 +109,22 @@ def make_stepper(dim, periodic, cache=True):
 
     @par
     def equation_of_state(P, W, prm):
-        """Tait pressure and sound speed of every fluid particle (physics.eos)."""
+        """Tait pressure and sound speed of every fluid particle, in its material (physics.eos)."""
         rho = P.rho  # one assignment per array: numba loses prange stores to arrays unpacked as a tuple
         kind = P.kind
+        ids = P.material
         p = W.p
         c = W.c
         for i in nb.prange(rho.shape[0]):
             if kind[i] == FLUID:
-                p[i] = tait_pressure(rho[i], prm.rho0, prm.b, prm.gamma) + prm.p_b
-                c[i] = tait_sound_speed(rho[i], prm.rho0, prm.c0, prm.gamma)
+                mat = material(prm, W.materials, ids, i)
+                p[i] = tait_pressure(rho[i], mat.rho0, mat.b, mat.gamma) + prm.p_b
+                c[i] = tait_sound_speed(rho[i], mat.rho0, mat.c0, mat.gamma)
 
     @jit
     def fields(P, W):
-        return Fields(P.x, P.v, P.rho, W.p, W.c, P.m, P.kind, W.cell, W.cell_start, W.moments)
+        return Fields(P.x, P.v, P.rho, W.p, W.c, P.m, P.kind, P.material, W.cell, W.cell_start, W.moments,
+                      W.materials)
 
     @par
     def reorder(P, W, V, R):
@@ -134,6 +140,7 @@ def make_stepper(dim, periodic, cache=True):
         drho = P.drho
         m = P.m
         kind = P.kind
+        ids = P.material
         pid = P.pid
         for k in nb.prange(order.shape[0]):
             o = order[k]
@@ -144,7 +151,7 @@ def make_stepper(dim, periodic, cache=True):
             wide[k, 3 * DIM] = R[o]
             wide[k, 3 * DIM + 1] = drho[o]
             wide[k, 3 * DIM + 2] = m[o]
-            wide[k, 3 * DIM + 3] = kind[o]
+            wide[k, 3 * DIM + 3] = kind[o] + KINDS * ids[o]  # both exact in one float
             tp[k] = pid[o]
         for k in nb.prange(order.shape[0]):
             for a in range(DIM):
@@ -154,7 +161,9 @@ def make_stepper(dim, periodic, cache=True):
             R[k] = wide[k, 3 * DIM]
             drho[k] = wide[k, 3 * DIM + 1]
             m[k] = wide[k, 3 * DIM + 2]
-            kind[k] = np.int8(wide[k, 3 * DIM + 3])
+            both = np.int64(wide[k, 3 * DIM + 3])
+            kind[k] = np.int8(both % KINDS)
+            ids[k] = np.int8(both // KINDS)
             pid[k] = tp[k]
 
     @jit
@@ -254,6 +263,7 @@ def make_stepper(dim, periodic, cache=True):
         acc = P.acc
         drho = P.drho
         kind = P.kind
+        ids = P.material
         vh = W.vh
         rhoh = W.rhoh
         p = W.p
@@ -264,8 +274,9 @@ def make_stepper(dim, periodic, cache=True):
                     v[i, a] = vh[i, a] + dt_v * acc[i, a]
                 rho_i = rhoh[i] + dt_rho * drho[i]
                 rho[i] = rho_i
-                p[i] = tait_pressure(rho_i, prm.rho0, prm.b, prm.gamma) + prm.p_b
-                c[i] = tait_sound_speed(rho_i, prm.rho0, prm.c0, prm.gamma)
+                mat = material(prm, W.materials, ids, i)
+                p[i] = tait_pressure(rho_i, mat.rho0, mat.b, mat.gamma) + prm.p_b
+                c[i] = tait_sound_speed(rho_i, mat.rho0, mat.c0, mat.gamma)
             else:
                 for a in range(DIM):
                     v[i, a] = 0.0
@@ -304,7 +315,7 @@ def make_stepper(dim, periodic, cache=True):
                     kind[i] = REMOVED
 
     @jit
-    def inspect(P, prm, ctl, report):
+    def inspect(P, prm, table, ctl, report):
         """The health checks of every fluid particle and the next adaptive step, in one pass.
 
         Returns (0 or the first failed check, the step: the acoustic and force limits of
@@ -313,22 +324,26 @@ def make_stepper(dim, periodic, cache=True):
         rec = report[0]
         v_max2 = 0.0
         a_max2 = 0.0
-        rho_max = prm.rho0
+        rho_max = prm.rho0  # one material: the sound speed of the densest particle ...
+        c_max = 0.0  # ... several: the largest sound speed, at least each material's c0
+        for k in range(table.shape[0]):
+            c_max = max(c_max, table[k, C0])
         for i in range(P.x.shape[0]):
             if P.kind[i] != FLUID:
                 continue
             xi = load(P.x, i, DIM)
             rho_i = P.rho[i]
+            mat = material(prm, table, P.material, i)
             ok = np.isfinite(rho_i)
             for a in range(DIM):
                 ok = ok and np.isfinite(xi[a]) and np.isfinite(P.v[i, a])
             if not ok:
                 rec.bad = i
                 return FAIL_NAN, 0.0
-            if rho_i < ctl.rho_low * prm.rho0 or rho_i > ctl.rho_high * prm.rho0:
+            if rho_i < ctl.rho_low * mat.rho0 or rho_i > ctl.rho_high * mat.rho0:
                 rec.bad = i
                 rec.value = rho_i
-                return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * prm.rho0 else FAIL_DENSITY_HIGH), 0.0
+                return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * mat.rho0 else FAIL_DENSITY_HIGH), 0.0
             through = xi[VERTICAL] < lo_floor
             beside = beside_the_tank(xi, ctl)
             if beside and xi[VERTICAL] >= ctl.top:  # over a side wall: it has left the tank
@@ -339,10 +354,14 @@ def make_stepper(dim, periodic, cache=True):
                 return FAIL_WALL, 0.0
             v_max2 = max(v_max2, norm2(load(P.v, i, DIM)))
             a_max2 = max(a_max2, norm2(load(P.acc, i, DIM)))
-            rho_max = max(rho_max, rho_i)
+            if ONE_MATERIAL:
+                rho_max = max(rho_max, rho_i)
+            else:
+                c_max = max(c_max, tait_sound_speed(rho_i, mat.rho0, mat.c0, mat.gamma))
         if ctl.dt_fixed > 0.0:
             return 0, ctl.dt_fixed
-        c_max = tait_sound_speed(rho_max, prm.rho0, prm.c0, prm.gamma)
+        if ONE_MATERIAL:
+            c_max = tait_sound_speed(rho_max, prm.rho0, prm.c0, prm.gamma)
         dt = acoustic_limit(ctl.cfl, prm.h, c_max, np.sqrt(v_max2))
         dt = min(dt, force_limit(prm.h, np.sqrt(a_max2)))
         return 0, min(dt, ctl.dt_const)
@@ -372,7 +391,7 @@ def make_stepper(dim, periodic, cache=True):
              "drift_particle", "drift_fluid", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
              "copy_into", "permute_rows"]
     local = locals()
-    return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic}")
+    return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic},materials={materials}")
 
 
 def make_integrator(passes, cache=True):
@@ -395,7 +414,7 @@ def make_integrator(passes, cache=True):
     # gather passes: in the each-pair-once form they took 0.93 to 1.02 of that on one thread and
     # 1.01 to 1.09 on two, over two runs (docs/performance.md, "Each pair once")
     continuity_once = passes.continuity_once
-    stepper = make_stepper(DIM, tuple(features.periodic), cache)
+    stepper = make_stepper(DIM, tuple(features.periodic), features.materials, cache)
     equation_of_state = stepper.equation_of_state
     fields = stepper.fields
     sort_particles = stepper.sort_particles
@@ -469,7 +488,7 @@ def make_integrator(passes, cache=True):
             # site only: two inlined copies of `inspect` may round the step size differently
             # (measured: one ulp), and then a run cut into calls at other places (a resume,
             # another chunk size) would not be bit-identical to an uninterrupted one
-            code, dt = inspect(P, prm, ctl, report)
+            code, dt = inspect(P, prm, W.materials, ctl, report)
             if code != 0:
                 status = code
                 break

@@ -7,19 +7,72 @@ contains them is not found). Neither is inlined at numba's level: callers reach 
 through LLVM, which types and optimises each once per signature. Measured on the splash's
 fused pair loop, inlining every term and vector helper into the numba IR of the pass
 compiled 40 % slower and ran 10 to 20 % slower than this.
+
+Every cached function of sphnb is keyed on a digest of all its sources (`SourcesKeyedCache`):
+numba's own key is the function's file alone, and a function that takes the parameters'
+named tuple (sphnb.params) read the fields of an older layout when only params.py had
+changed (gravity came out as another field).
 """
 import hashlib
+from pathlib import Path
 
 import llvmlite.binding as ll
 import numba as nb
+from numba.core.caching import FunctionCache, NullCache
 from numba.core.codegen import CPUCodeLibrary
 
 # fast-math without 'nnan'/'ninf', so that NaN checks keep working
 FASTMATH = {"nsz", "arcp", "contract", "afn", "reassoc"}
 JIT_OPTIONS = dict(fastmath=FASTMATH, error_model="numpy")
 
-term = nb.njit(cache=True, **JIT_OPTIONS)
 closure = nb.njit(**JIT_OPTIONS)
+
+
+def _sources_digest():
+    """SHA-256 over the package sources that compiled code is built from."""
+    here = Path(__file__).resolve().parent
+    h = hashlib.sha256()
+    for path in sorted(list(here.glob("*.py")) + list((here / "physics").glob("*.py"))):
+        h.update(path.name.encode())
+        h.update(path.read_bytes())
+    return h.hexdigest()[:16]
+
+
+SOURCES_DIGEST = _sources_digest()
+
+
+class SourcesKeyedCache(FunctionCache):
+    """numba's on-disk cache, keyed on a tag and on the digest of every sphnb source.
+
+    numba keys a closure's cache entry on its pickled closure variables. These closures
+    call other compiled closures, and a pickled dispatcher carries a per-process random
+    identifier, so the default key changed in every process and nothing was ever found
+    in the cache. The key here is the tag (the function, and for a pass its feature set)
+    plus the digest of the sources, so any edit invalidates it."""
+
+    def __init__(self, py_func, tag):
+        super().__init__(py_func)
+        self._sources_tag = f"{tag}:{SOURCES_DIGEST}"
+
+    def _index_key(self, sig, codegen):
+        return sig, codegen.magic_tuple(), (self._sources_tag,)
+
+
+def disk_cached(dispatcher, tag):
+    """Give a dispatcher made with cache=True a SourcesKeyedCache under `tag`, and a name of
+    its own for `tag` (specialise: without it two cached specialisations could share a symbol
+    in one process)."""
+    if getattr(dispatcher, "_cache", None) is not None and not isinstance(dispatcher._cache, NullCache):
+        specialise(dispatcher, tag)
+        dispatcher._cache = SourcesKeyedCache(dispatcher.py_func, tag)
+    return dispatcher
+
+
+def term(fn):
+    """Compile a module-level function on its own, cached on disk under the sources' digest."""
+    dispatcher = nb.njit(cache=True, **JIT_OPTIONS)(fn)
+    dispatcher._cache = SourcesKeyedCache(fn, f"{fn.__module__}.{fn.__qualname__}")
+    return dispatcher
 
 
 def specialise(dispatcher, key):

@@ -43,16 +43,13 @@ inside `prange` are lost, and so are stores to an array bound by tuple unpacking
 (`a, b = out`: numba's dead-code elimination does not see that `a` aliases an argument).
 So arrays that are written are always bound one per statement (`a = out[0]`).
 """
-import hashlib
-from pathlib import Path
 from typing import NamedTuple
 
 import numba as nb
 import numpy as np
-from numba.core.caching import FunctionCache, NullCache
 
 from .grid import grid_lengths, make_neighbour_walk
-from .jit import FASTMATH, specialise
+from .jit import FASTMATH
 from .options import FLUID
 from .vec import load, norm2, sub, wrap_separation
 
@@ -60,46 +57,6 @@ from .vec import load, norm2, sub, wrap_separation
 LISTS = 2
 # particles per call of a pass's compiled block function
 BLOCK = 32
-
-
-def _compiled_sources_digest():
-    """SHA-256 over the package sources that compiled code is built from."""
-    here = Path(__file__).resolve().parent
-    h = hashlib.sha256()
-    for path in sorted(list(here.glob("*.py")) + list((here / "physics").glob("*.py"))):
-        h.update(path.name.encode())
-        h.update(path.read_bytes())
-    return h.hexdigest()[:16]
-
-
-SOURCES_DIGEST = _compiled_sources_digest()
-
-
-class FeatureKeyedCache(FunctionCache):
-    """numba's on-disk cache for functions made by a factory, keyed on a tag.
-
-    numba keys a closure's cache entry on its pickled closure variables. These closures
-    call other compiled closures, and a pickled dispatcher carries a per-process random
-    identifier, so the default key changed in every process and nothing was ever found
-    in the cache. The key here is the tag (the pass and its feature set) plus a digest of
-    every source file the compiled code comes from, so an edit still invalidates it."""
-
-    def __init__(self, py_func, tag):
-        super().__init__(py_func)
-        self._feature_tag = f"{tag}:{SOURCES_DIGEST}"
-
-    def _index_key(self, sig, codegen):
-        return sig, codegen.magic_tuple(), (self._feature_tag,)
-
-
-def disk_cached(dispatcher, tag):
-    """Give a dispatcher made with cache=True a FeatureKeyedCache under `tag`, and a name of
-    its own for `tag` (sphnb.jit.specialise: without it two cached specialisations could
-    share a symbol in one process)."""
-    if getattr(dispatcher, "_cache", None) is not None and not isinstance(dispatcher._cache, NullCache):
-        specialise(dispatcher, tag)
-        dispatcher._cache = FeatureKeyedCache(dispatcher.py_func, tag)
-    return dispatcher
 
 
 def parallel_jit(cache=True):

@@ -13,7 +13,7 @@ import numpy as np
 from .integrate import FAIL_DENSITY_HIGH, FAIL_DENSITY_LOW, FAIL_DOMAIN, FAIL_DT, FAILURES
 from .options import FLUID, KIND_NAMES
 from .physics.csf import surface_length
-from .physics.eos import RHO_HIGH, RHO_LOW
+from .physics.eos import C0, RHO_HIGH, RHO_LOW
 
 # the run stops when its total energy (sphnb.diagnostics) rises above the start by this share
 # of the energy that drives the flow (EnergyMonitor): the start's kinetic energy, its potential
@@ -89,7 +89,8 @@ class EnergyMonitor:
         scale += float(np.sum(s.m[f] * (height - height.min())))
         if sim.features.surface_tension:
             scale += sim.case.physics.surface_tension * surface_length(s, prm, sim.passes, sim.grid_params)
-        return max(scale, ENERGY_ROUND_OFF * float(np.sum(s.m[f])) * prm.c0 ** 2)
+        c0 = float(np.max(s.work.materials[:, C0]))
+        return max(scale, ENERGY_ROUND_OFF * float(np.sum(s.m[f])) * c0 ** 2)
 
     def check(self):
         sim = self.sim

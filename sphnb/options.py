@@ -120,4 +120,5 @@ FLUID = int(Kind.FLUID)
 DUMMY_WALL = int(Kind.DUMMY_WALL)
 REPULSIVE_WALL = int(Kind.REPULSIVE_WALL)
 REMOVED = int(Kind.REMOVED)
+KINDS = len(Kind)  # kind + KINDS * material packs both into one exact number
 KIND_NAMES = {FLUID: "fluid", DUMMY_WALL: "dummy wall", REPULSIVE_WALL: "repulsive boundary", REMOVED: "removed"}

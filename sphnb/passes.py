@@ -27,7 +27,8 @@ from typing import NamedTuple
 import numpy as np
 
 from .compose import gather_parts, once_parts
-from .loops import OnceParts, disk_cached, gather_pass, pair_once_pass
+from .jit import disk_cached
+from .loops import OnceParts, gather_pass, pair_once_pass
 from .scheme import feature_specs, geometry_specs
 from .state import moment_columns
 
@@ -48,9 +49,11 @@ class Fields(NamedTuple):
     c: np.ndarray  # sound speeds
     m: np.ndarray  # masses
     kind: np.ndarray  # particle kinds (sphnb.options)
+    material: np.ndarray  # material ids (rows of the material table, physics.eos)
     cell: np.ndarray  # cell of each row
     cell_start: np.ndarray  # first row of each cell
     moments: np.ndarray  # (N, >= width): the volume moments (sphnb.state.MomentColumns)
+    materials: np.ndarray  # the material table (physics.eos), rows by material id
 
 
 class Passes:
@@ -67,8 +70,8 @@ class Passes:
     @staticmethod
     def fields(particles, work):
         """The Fields of a state's particles and work buffers."""
-        return Fields(particles.x, particles.v, particles.rho, work.p, work.c, particles.m, particles.kind, work.cell,
-                      work.cell_start, work.moments)
+        return Fields(particles.x, particles.v, particles.rho, work.p, work.c, particles.m, particles.kind,
+                      particles.material, work.cell, work.cell_start, work.moments, work.materials)
 
     def colour_gradient(self, state, prm, grid):
         """Run the moments pass on a (sorted) State: (g_i (N, dim), div r_i (N,)), views into its
@@ -99,19 +102,19 @@ def _compile(parts, dim, periodic, tag, cache):
 
 @functools.lru_cache(maxsize=None)
 def geometry_passes(features, cache=True):
-    """(specs, parts, compiled) of the passes whose terms depend only on the dimension and the
-    periodic axes (wall state, Shepard, volume moments, pair potential): one compilation serves
+    """(specs, parts, compiled) of the passes whose terms depend only on the dimension, the
+    periodic axes and the materials (wall state, Shepard, volume moments, pair potential): one compilation serves
     every feature set of that geometry. `features` is the geometry's canonical feature set."""
     specs = geometry_specs(features.dim)
     parts = {name: gather_parts(spec, features.dim, features) for name, spec in specs.items()}
-    tag = f"dim={features.dim},periodic={tuple(features.periodic)}"
+    tag = f"dim={features.dim},periodic={tuple(features.periodic)},materials={features.materials}"
     return specs, parts, _compile(parts, features.dim, tuple(features.periodic), tag, cache)
 
 
 def geometry_features(features):
-    """The feature set the geometry passes are composed with: only the dimension and the
-    periodic axes of `features` (their terms read nothing else)."""
-    return type(features)(dim=features.dim, periodic=tuple(features.periodic))
+    """The feature set the geometry passes are composed with: only the dimension, the periodic
+    axes and the number of materials of `features` (their terms read nothing else)."""
+    return type(features)(dim=features.dim, periodic=tuple(features.periodic), materials=features.materials)
 
 
 def make_passes(features, cache=True):

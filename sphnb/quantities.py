@@ -14,10 +14,11 @@ Particle:
     at_surface      i is at a free surface (div r_i, physics.shifting)
     g, div_r        the colour gradient g_i and div r_i of the moments buffer
     normal          the outward unit normal -g_i / |g_i| (CSF: only where g_i is not small)
+    material        i's Material (physics.eos: rho0, c0, gamma, B)
 Pair (of neighbour j):
     j, kind, d, r2, r
     v               v_j as stored;  v_pair: what the pair states see (a wall's mirror image)
-    rho, p, c, m, vol (geometric: a wall particle fills its tile, physics.walls)
+    rho, p, c, m, vol (geometric: a wall particle fills its tile, m / prm.wall_rho0, physics.walls)
     fw, grad, w = W(r), rho_bar = (rho_i + rho_j)/2
     p_star, v_star  the pair state of the scheme (reconstructed where `full`)
     grad_c          the gradient of the pressure and continuity terms: B_ij grad_i W_ij
@@ -35,6 +36,7 @@ from .physics.balance import gravity
 from .physics.correction import (
     FULL_SUPPORT_DIV_R_SHARE, identity, load_matrix, matvec, mean_matvec, zero_matrix,
 )
+from .physics.eos import Material, material_lookup
 from .physics.kernel import wendland_dw_over_r, wendland_w
 from .physics.riemann import (
     hydrostatic_half_difference, interface_velocity, reconstructed_jump, riemann_acoustic, riemann_limited,
@@ -61,6 +63,7 @@ class Particle(NamedTuple):
     g: tuple
     normal: tuple
     div_r: float
+    material: tuple
 
 
 class Pair(NamedTuple):
@@ -141,10 +144,11 @@ def particle_builder(dim, own, features, columns, given=frozenset()):
     RECONSTRUCT = features.scheme == Scheme.RIEMANN_RECONSTRUCTED
     L_GV, G_GV = L["grad_v"] and RECONSTRUCT, G["grad_v"]
     L_FULL, G_FULL = L["full"] and RECONSTRUCT, G["full"]
-    L_SURF, L_G, L_NORMAL, L_DIVR = L["at_surface"], L["g"], L["normal"], L["div_r"]
-    G_SURF, G_G, G_NORMAL, G_DIVR = G["at_surface"], G["g"], G["normal"], G["div_r"]
+    L_SURF, L_G, L_NORMAL, L_DIVR, L_MAT = L["at_surface"], L["g"], L["normal"], L["div_r"], L["material"]
+    G_SURF, G_G, G_NORMAL, G_DIVR, G_MAT = G["at_surface"], G["g"], G["normal"], G["div_r"], G["material"]
     B_COL, GV_COL, DIV_R = columns.correction, columns.velocity_gradient, columns.div_r
     FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
+    material = material_lookup(features.materials)
 
     @inline
     def build(i, S, prm, known):
@@ -161,7 +165,9 @@ def particle_builder(dim, own, features, columns, given=frozenset()):
                         known.inv_rho if G_INV else 1.0 / rho if L_INV else 0.0,
                         known.p if G_P else S.p[i] if L_P else 0.0, known.c if G_C else S.c[i] if L_C else 0.0, m,
                         known.vol if G_VOL else m / rho if L_VOL else 0.0, b, grad_v, full, surface, g, normal,
-                        known.div_r if G_DIVR else S.moments[i, DIV_R] if L_DIVR else 0.0)
+                        known.div_r if G_DIVR else S.moments[i, DIV_R] if L_DIVR else 0.0,
+                        known.material if G_MAT else material(prm, S.materials, S.material, i) if L_MAT
+                        else Material(0.0, 0.0, 0.0, 0.0))
 
     return build
 
@@ -173,7 +179,7 @@ def zero_particle_maker(dim):
     @inline
     def zero_particle():
         return Particle(0, zeros(DIM), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, identity(DIM), zero_matrix(DIM), False, False,
-                        zeros(DIM), zeros(DIM), 0.0)
+                        zeros(DIM), zeros(DIM), 0.0, Material(0.0, 0.0, 0.0, 0.0))
 
     return zero_particle
 
@@ -268,7 +274,7 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
         if N_STATE:
             p_star, v_star = pair_state(own.v, v_pair, own.rho, rho_j, own.p, p_j, own.c, c_j, d, r, full,
                                         own.grad_v, g_j, prm)
-        vol = geometric_volume(m_j, rho_j, k_j, prm.rho0) if N_VOL else 0.0
+        vol = geometric_volume(m_j, rho_j, k_j, prm.wall_rho0) if N_VOL else 0.0
         grad_c = grad
         if KERNEL_CORRECTION:  # the mean B of a fluid pair, B_i for a wall (physics.correction)
             if k_j == FLUID:

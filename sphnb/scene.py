@@ -35,6 +35,7 @@ class Scene:
     rho: np.ndarray
     m: np.ndarray
     kind: np.ndarray
+    material: np.ndarray  # int8 material ids (physics.eos): the case's one fluid, and the walls, are 0
     wall_layers: int
     wall_spacing: float  # dummy-wall lattice spacing or repulsive-row spacing (m)
     repulsive_r0: float  # Lennard-Jones cut-off distance (m), repulsive walls only
@@ -362,4 +363,5 @@ def build_scene(case):
     upper = tuple(n if p else n + margin + support for n, p in zip(lengths[:-1], periodic[:-1]))
     upper += (lengths[-1] if periodic[-1] else 2.0 * lengths[-1] + support,)
     grid = make_grid_spec(lower, upper, support, periodic=periodic)
-    return Scene(x, v, rho, m, kind, layers, dw, r0, strength, grid)
+    material = np.zeros(len(x), np.int8)
+    return Scene(x, v, rho, m, kind, material, layers, dw, r0, strength, grid)

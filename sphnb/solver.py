@@ -17,7 +17,7 @@ from . import __version__
 from .case import parse_case
 from .compiled import compiled_integrator, mark_compiled
 from .diagnostics import bulk_diagnostics, energy_budget, free_surface_flag
-from .features import features_for
+from .features import case_materials, features_for
 from .integrate import REACHED_STOP, REPORT
 from .limits import (
     ConfigurationError, check_fixed_dt, check_limits, check_memory, control, expected_steps, time_step_limits,
@@ -26,10 +26,10 @@ from .monitors import EnergyMonitor, SimulationError, caught_signals, health_fai
 from .options import FLUID, REMOVED, Outflow
 from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
 from .params import make_params
-from .physics.eos import tait_pressure
+from .physics.eos import material_table, tait_pressure_of
 from .probes import frame_probe_values
 from .scene import build_scene, case_pair_strength
-from .state import CHECKPOINT_ARRAYS, State, neighbour_capacity
+from .state import CHECKPOINT_ARRAYS, CHECKPOINT_DEFAULTS, State, neighbour_capacity
 
 CHECKPOINT_NAME = "checkpoint.h5"
 
@@ -81,7 +81,8 @@ class Simulation:
         self.interrupted = None
         self.run_file = None
         self.energy_monitor = None
-        state.allocate_work(self.grid, neighbour_capacity(4, case.dimension), self.features)
+        state.allocate_work(self.grid, neighbour_capacity(4, case.dimension), self.features,
+                            material_table(case_materials(case)))
 
     @classmethod
     def from_case(cls, case, out_dir=None):
@@ -95,7 +96,7 @@ class Simulation:
 
     @classmethod
     def from_checkpoint(cls, path):
-        arrays, attrs = load_checkpoint(path, required=CHECKPOINT_ARRAYS)
+        arrays, attrs = load_checkpoint(path, required=[k for k in CHECKPOINT_ARRAYS if k not in CHECKPOINT_DEFAULTS])
         case = parse_case(attrs["case_toml"], source=f"{path} (stored case)")
         state = State.from_arrays(arrays, attrs["t"], attrs["step"])
         sim = cls(case, state, Path(path).parent, resumed=True)
@@ -156,8 +157,7 @@ class Simulation:
     # -------------------------------------------------------------- diagnostics
 
     def pressure(self):
-        prm = self.prm
-        return tait_pressure(self.state.rho, prm.rho0, prm.b, prm.gamma) + prm.p_b
+        return tait_pressure_of(self.state.rho, self.state.material, self.state.work.materials, self.prm.p_b)
 
     def energies(self):
         s = self.state
@@ -166,7 +166,7 @@ class Simulation:
     def diagnostics(self):
         """Energies, mass, fluid area, centroid, density extremes, speed, last step (sphnb.diagnostics)."""
         out = self.energies()
-        out.update(bulk_diagnostics(self.state.particles, self.prm.rho0))
+        out.update(bulk_diagnostics(self.state.particles, self.state.work.materials))
         out["dt"] = float(self.report[0]["dt"])
         return out
 

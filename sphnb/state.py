@@ -23,6 +23,7 @@ class Particles(NamedTuple):
     rho: np.ndarray  # densities
     m: np.ndarray  # masses
     kind: np.ndarray  # int8 particle kinds (sphnb.options.Kind)
+    material: np.ndarray  # int8 material ids: rows of the material table (physics.eos)
     pid: np.ndarray  # int64 permanent ids
     acc: np.ndarray  # (N, dim) dv/dt at the last evaluation
     drho: np.ndarray  # drho/dt at the last evaluation
@@ -30,6 +31,9 @@ class Particles(NamedTuple):
 
 
 CHECKPOINT_ARRAYS = Particles._fields
+# what a checkpoint may lack, and the value its particles then take: material ids came with the
+# material table (the one fluid of earlier checkpoints is material 0)
+CHECKPOINT_DEFAULTS = {"material": np.int8(0)}
 
 
 class MomentColumns(NamedTuple):
@@ -52,7 +56,7 @@ def moment_columns(dim, velocity_gradient):
 
 def reorder_columns(dim):
     """Columns the sort's reorder gathers through the moments buffer: x, v, dv/dt, rho, drho/dt,
-    m and kind (integrate.reorder)."""
+    m, and the kind and material in one (integrate.reorder)."""
     return 3 * dim + 4
 
 
@@ -73,6 +77,7 @@ class Work(NamedTuple):
     blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
     colour_start: np.ndarray  # ... sorted by colour, colour c from row colour_start[c]
     block_owner: np.ndarray  # (n_blocks,) scratch: the thread that runs each block
+    materials: np.ndarray  # (materials, 4) the run's material table (physics.eos), rows by material id
 
     @property
     def schedule(self):
@@ -87,10 +92,10 @@ def moments_buffer_columns(dim, velocity_gradient):
 
 def bytes_per_particle(dim, features):
     """The bytes a particle's rows take in Particles and Work (what allocate_work makes): the
-    checkpointed arrays (x, v, acc, xsph: dim floats each; rho, m, drho, pid; kind), the
+    checkpointed arrays (x, v, acc, xsph: dim floats each; rho, m, drho, pid; kind, material), the
     half-step state of the predictor-corrector, p, c, the sort's three index arrays and the
     moments buffer."""
-    checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1
+    checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1 + 1
     half_step = 0 if features.verlet else 8 * dim + 8
     return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * moments_buffer_columns(dim, features.velocity_gradient)
 
@@ -117,6 +122,7 @@ class State:
             rho=np.ascontiguousarray(scene.rho, dtype=np.float64),
             m=np.ascontiguousarray(scene.m, dtype=np.float64),
             kind=np.ascontiguousarray(scene.kind, dtype=np.int8),
+            material=np.ascontiguousarray(scene.material, dtype=np.int8),
             pid=np.arange(n, dtype=np.int64),
             acc=np.zeros((n, dim)),
             drho=np.zeros(n),
@@ -125,8 +131,10 @@ class State:
 
     @classmethod
     def from_arrays(cls, arrays, t, step):
-        return cls(Particles(**{k: np.ascontiguousarray(arrays[k]) for k in CHECKPOINT_ARRAYS}), t=float(t),
-                   step=int(step))
+        """A state from checkpointed arrays (CHECKPOINT_DEFAULTS fills what an earlier checkpoint lacks)."""
+        n = len(arrays["x"])
+        full = {k: arrays[k] if k in arrays else np.full(n, CHECKPOINT_DEFAULTS[k]) for k in CHECKPOINT_ARRAYS}
+        return cls(Particles(**{k: np.ascontiguousarray(v) for k, v in full.items()}), t=float(t), step=int(step))
 
     def __getattr__(self, name):  # state.x, state.rho, ... read the particle arrays
         if name in CHECKPOINT_ARRAYS:
@@ -141,7 +149,7 @@ class State:
     def dim(self):
         return self.particles.x.shape[1]
 
-    def allocate_work(self, grid, capacity, features):
+    def allocate_work(self, grid, capacity, features, materials):
         """Buffers for a run on `grid` (a grid.GridSpec) with the given feature set
         (sphnb.features.Features): the moments buffer holds grad v_i where the scheme reads it,
         the half-step state is kept only for the predictor-corrector."""
@@ -162,6 +170,7 @@ class State:
             blocks=blocks,
             colour_start=colour_start,
             block_owner=np.zeros(blocks.shape[0], np.int64),
+            materials=np.ascontiguousarray(materials, dtype=np.float64),
         )
 
     def grow_neighbour_lists(self, capacity):

@@ -15,6 +15,7 @@ import pytest
 
 from sphnb.features import features_for
 from sphnb.options import FLUID
+from sphnb.features import case_materials
 from sphnb.passes import Fields, make_passes
 from sphnb.physics.eos import tait_pressure, tait_sound_speed
 from sphnb.physics.pairwise import _COS_EVEN
@@ -29,12 +30,14 @@ GATHER_SPECS = {"fluid_rates": "rates", "volume_moments": "volume_moments"}
 def _pair_setup(tmp_path, overrides, config):
     base = COARSE_SPLASH if config == "splash" else ["lattice.spacing=0.05"]
     sim = Simulation.from_case(case_from(config, *base, *overrides), out_dir=tmp_path)
-    s, prm = sim.state, sim.prm
+    s = sim.state
     fluid = np.flatnonzero(s.kind == FLUID)
     s.v[fluid] = np.random.default_rng(5).normal(0.0, 0.3, (len(fluid), 2))  # approaching and shearing pairs
-    p = tait_pressure(s.rho, prm.rho0, prm.b, prm.gamma)
-    c = tait_sound_speed(s.rho, prm.rho0, prm.c0, prm.gamma)
-    S = Fields(s.x, s.v, s.rho, p, c, s.m, s.kind, s.work.cell, s.work.cell_start, s.work.moments)
+    water = case_materials(sim.case)[0]
+    p = tait_pressure(s.rho, water.rho0, water.b, water.gamma)
+    c = tait_sound_speed(s.rho, water.rho0, water.c0, water.gamma)
+    S = Fields(s.x, s.v, s.rho, p, c, s.m, s.kind, s.material, s.work.cell, s.work.cell_start, s.work.moments,
+               s.work.materials)
     i = int(fluid[len(fluid) // 2])
     j = int(fluid[np.argsort(np.linalg.norm(s.x[fluid] - s.x[i], axis=1))[1]])
     return sim, S, i, j

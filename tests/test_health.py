@@ -22,7 +22,7 @@ def health_with(sim, row, position):
     s = sim.state
     saved = s.x[row].copy()
     s.x[row] = position
-    code, _ = sim.integrator.inspect(s.particles, sim.prm, sim.ctl, sim.report)
+    code, _ = sim.integrator.inspect(s.particles, sim.prm, s.work.materials, sim.ctl, sim.report)
     s.x[row] = saved
     return code
 

@@ -37,7 +37,7 @@ def messy_state(name, tmp_path):
     sim = Simulation.from_case(case_from(config, *overrides), out_dir=tmp_path / name)
     s = sim.state
     fluid = s.kind == FLUID
-    speed = 0.02 * sim.prm.c0
+    speed = 0.02 * sim.case.physics.c0
     s.v[fluid] += np.random.default_rng(3).normal(0.0, speed, (np.count_nonzero(fluid), s.dim))
     sim.initialise()
     sim.advance(1e9, 3)

@@ -100,12 +100,14 @@ def dummy_wall_state_term(dim):
     @inline
     def finish(own, prm, sums):
         s_w, s_pw, s_rx = sums
-        p_w = wall_pressure(s_w, s_pw, s_rx, gravity(prm, DIM), prm.b)
-        rho_w = tait_density(p_w - prm.p_b, prm.rho0, prm.b, prm.gamma)
-        return p_w, rho_w, tait_sound_speed(rho_w, prm.rho0, prm.c0, prm.gamma)
+        mat = own.material  # the wall particle's own (physics.eos: walls take material 0)
+        p_w = wall_pressure(s_w, s_pw, s_rx, gravity(prm, DIM), mat.b)
+        rho_w = tait_density(p_w - prm.p_b, mat.rho0, mat.b, mat.gamma)
+        return p_w, rho_w, tait_sound_speed(rho_w, mat.rho0, mat.c0, mat.gamma)
 
-    return Term("dummy wall state", FLUID_ONLY, needs={"w", "p", "rho"}, sums=("wall_w", "wall_pw", "wall_rx"),
-                pair=pair, reads=("wall_w", "wall_pw", "wall_rx"), writes=("p", "rho", "c"), finish=finish)
+    return Term("dummy wall state", FLUID_ONLY, needs={"w", "p", "rho"}, finish_own={"material"},
+                sums=("wall_w", "wall_pw", "wall_rx"), pair=pair, reads=("wall_w", "wall_pw", "wall_rx"),
+                writes=("p", "rho", "c"), finish=finish)
 
 
 def repulsive_wall_term():
