@@ -18,7 +18,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -28,7 +27,7 @@ sys.path.insert(0, str(ROOT / "benchmarks"))
 from splash_convergence import analyse, rms_between  # noqa: E402
 
 from sphnb.case import load_case  # noqa: E402
-from sphnb.solver import Simulation  # noqa: E402
+from sphnb.solver import timed_run  # noqa: E402
 
 CONFIG = ROOT / "configs" / "capillary_splash.toml"
 
@@ -83,18 +82,11 @@ def main():
         if a.reuse and record.exists():
             row = json.loads(record.read_text())
         else:
-            warm = Simulation.from_case(case, out_dir=out / f"warm-{spacing:g}-{sigma:g}")
-            warm.run(t_end=1e-9, overwrite=True)  # compile (or load) first: the wall time is the run's
-            sim = Simulation.from_case(case, out_dir=run_dir)
-            t0 = time.perf_counter()
-            status = "ok"
-            try:
-                sim.run(overwrite=True)
-            except Exception as err:  # a stopped run is a result: analyse what it wrote
-                status = f"stopped at t = {sim.state.t * 1e3:.2f} ms: {str(err).split(';')[0]}"
-            wall = time.perf_counter() - t0
+            run = timed_run(case, run_dir)  # a stopped run is a result: analyse what it wrote
+            sim = run.sim
+            status = run.status.split(";")[0]
             row = {"spacing": spacing, "sigma": sigma, "n_particles": sim.state.n, "steps": sim.state.step,
-                   "wall_s": wall, "status": status, "t_reached": sim.state.t, "run": str(sim.run_path)}
+                   "wall_s": run.wall_s, "status": status, "t_reached": sim.state.t, "run": str(sim.run_path)}
             record.write_text(json.dumps(row))
         drop = case.droplets[0]
         d_over_u = 2.0 * drop.radius / math.hypot(*drop.velocity)

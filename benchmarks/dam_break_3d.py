@@ -20,7 +20,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 from sphnb import references as ref  # noqa: E402
 from sphnb.case import load_case  # noqa: E402
 from sphnb.output import list_frames, read_frame  # noqa: E402
-from sphnb.solver import Simulation  # noqa: E402
+from sphnb.solver import timed_run  # noqa: E402
 from sphnb.validation import dam_break_metrics, front_difference  # noqa: E402
 
 CASES = (("2-D column", "validation/dam_break.toml"), ("3-D slab, periodic across", "validation/dam_break_slab3d.toml"),
@@ -43,10 +42,10 @@ def case_at(config, spacing):
 
 
 def run_case(case, out):
-    sim = Simulation.from_case(case, out_dir=out)
-    t0 = time.perf_counter()
-    sim.run(overwrite=True)
-    return sim.run_path, time.perf_counter() - t0, sim.state.n, sim.state.step
+    run = timed_run(case, out, warm_up=False)
+    if not run.ok:
+        raise SystemExit(f"{case.name}: {run.status}")
+    return run.sim.run_path, run.wall_s, run.sim.state.n, run.sim.state.step
 
 
 def main():

@@ -15,31 +15,17 @@ the data range), which must shrink for the front to converge. Prints a table, wr
 import argparse
 import json
 import sys
-import time
 from pathlib import Path
-
-import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from sphnb import references as ref  # noqa: E402
-from sphnb.case import load_case  # noqa: E402
+from sphnb.case import load_case, parse_case  # noqa: E402
 from sphnb.output import read_run_attrs  # noqa: E402
-from sphnb.case import parse_case  # noqa: E402
-from sphnb.solver import Simulation  # noqa: E402
-from sphnb.validation import dam_break_metrics  # noqa: E402
+from sphnb.solver import timed_run  # noqa: E402
+from sphnb.validation import dam_break_metrics, front_difference  # noqa: E402
 
 A = 0.25  # the column width of the validation case (m)
-
-
-def front_difference(fine, coarse):
-    """RMS of the difference of two fronts x/a on the experiment's T points up to 3, / data range."""
-    sel = ref.MARTIN_MOYCE_FRONT_T <= min(3.0, fine["front_T"][-1], coarse["front_T"][-1])
-    t = ref.MARTIN_MOYCE_FRONT_T[sel]
-    span = float(ref.MARTIN_MOYCE_FRONT_Z[sel].max() - ref.MARTIN_MOYCE_FRONT_Z[sel].min())
-    d = np.interp(t, fine["front_T"], fine["front_Z"]) - np.interp(t, coarse["front_T"], coarse["front_Z"])
-    return float(np.sqrt(np.mean(d * d))) / span
 
 
 def main():
@@ -61,21 +47,17 @@ def main():
         for ratio in [int(r) for r in a.ratios.split(",")]:
             case = load_case(ROOT / "configs/validation/dam_break.toml",
                              overrides=[f"lattice.spacing={A / ratio:.9g}"] + list(a.set))
-            sim = Simulation.from_case(case, out_dir=out / f"a_dx={ratio}")
-            t0 = time.perf_counter()
-            status = "ok"
-            try:
-                sim.run(overwrite=True)
-            except Exception as err:  # a failed resolution is a result
-                status = f"failed: {err}"
+            run = timed_run(case, out / f"a_dx={ratio}")  # a failed resolution is a result
+            sim = run.sim
+            status = "ok" if run.ok else f"failed: {run.status}"
             row = {"a_over_dx": ratio, "run": str(sim.run_path), "status": status, "steps": sim.state.step,
-                   "wall_s": time.perf_counter() - t0}
+                   "wall_s": run.wall_s}
             if status == "ok":
                 row.update(dam_break_metrics(sim.run_path, case))
             rows.append(row)
     ok = [r for r in rows if r["status"] == "ok"]
     for coarse, fine in zip(ok, ok[1:]):
-        fine["front_difference_to_coarser"] = front_difference(fine, coarse)
+        fine["front_difference_to_coarser"] = front_difference(coarse, fine)[0]  # RMS / the data's range
     print("| a/dx | front RMS / range | bias (x/a) | best delay (T) | RMS / range after it | column RMS (h/2a) "
           "| min gap / dx | front difference to the coarser / range | steps | wall (s) |")
     print("|---|---|---|---|---|---|---|---|---|---|")

@@ -662,8 +662,8 @@ def sphnb_fields(sim):
     b, gv = columns.correction, columns.velocity_gradient
     return {"g_x": col[:, 0], "g_y": col[:, 1], "div_r": col[:, DIM], "B_xx": col[:, b], "B_xy": col[:, b + 1],
             "B_yy": col[:, b + 3], "gradv_xx": col[:, gv], "gradv_xy": col[:, gv + 1], "gradv_yx": col[:, gv + 2],
-            "gradv_yy": col[:, gv + 3], "acc_x": s.acc[:, 0], "acc_y": s.acc[:, 1], "u_x": s.xsph[:, 0],
-            "u_y": s.xsph[:, 1], "drho": s.drho}
+            "gradv_yy": col[:, gv + 3], "acc_x": s.acc[:, 0], "acc_y": s.acc[:, 1], "u_x": s.drift[:, 0],
+            "u_y": s.drift[:, 1], "drho": s.drho}
 
 
 def sphnb_pass(sim, name):
@@ -674,7 +674,7 @@ def sphnb_pass(sim, name):
     if name == "moments":  # the passes the time loop runs (integrate.make_integrator)
         it.passes.volume_moments(S, *args, (W.moments,), W.nbr)
     elif name == "momentum":
-        it.passes.momentum_rates(S, *args, (P.acc, P.xsph), W.nbr)
+        it.passes.momentum_rates(S, *args, (P.acc, P.drift), W.nbr)
     else:
         it.passes.continuity_once(S, *args, (P.drho,), W.nbr, sched)
 

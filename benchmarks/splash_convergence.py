@@ -24,7 +24,6 @@ import argparse
 import json
 import math
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -37,7 +36,7 @@ from sphnb.case import load_case  # noqa: E402
 from sphnb.diagnostics import nearest_distance  # noqa: E402
 from sphnb.options import FLUID  # noqa: E402
 from sphnb.output import list_frames, read_frame  # noqa: E402
-from sphnb.solver import Simulation  # noqa: E402
+from sphnb.solver import timed_run  # noqa: E402
 
 
 def overrides_for(spacing, settings, dimension=2):
@@ -125,18 +124,11 @@ def main():
             rows.append(row)
             print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
             continue
-        warm = Simulation.from_case(case, out_dir=out / f"warm-{s:g}")
-        warm.run(t_end=1e-9, overwrite=True)  # compile (or load) first: the wall time is the run's
-        sim = Simulation.from_case(case, out_dir=out / f"dx={s:g}")
-        t0 = time.perf_counter()
-        status = "ok"
-        try:
-            sim.run(overwrite=True)
-        except Exception as err:  # a failed resolution is a result
-            status = f"failed: {err}"
-        wall = time.perf_counter() - t0
-        row = {"spacing": s, "n_particles": sim.state.n, "steps": sim.state.step, "wall_s": wall, "status": status,
-               "run": str(sim.run_path)}
+        run = timed_run(case, out / f"dx={s:g}")  # a failed resolution is a result
+        sim = run.sim
+        status = "ok" if run.ok else f"failed: {run.status}"
+        row = {"spacing": s, "n_particles": sim.state.n, "steps": sim.state.step, "wall_s": run.wall_s,
+               "status": status, "run": str(sim.run_path)}
         if status == "ok":
             row.update(analyse(sim.run_path, case))
         rows.append(row)

@@ -18,7 +18,6 @@ import json
 import math
 import sys
 import tempfile
-import time
 from pathlib import Path
 
 import numpy as np
@@ -29,7 +28,7 @@ sys.path.insert(0, str(ROOT))
 from sphnb.case import load_case  # noqa: E402
 from sphnb.validation import CASES, frames, run_one  # noqa: E402
 
-SCHEMES = ("riemann-reconstructed", "riemann-limited", "riemann", "classic")
+SCHEME_ORDER = ("riemann-reconstructed", "riemann-limited", "riemann", "classic")
 # (validation case, resolution label, accuracy metric, extra overrides)
 CFL_CASES = [
     ("dam_break", "dx=0.0125", "front_rms_relative", []),
@@ -86,19 +85,13 @@ def cfl_sweep(cfls, schemes, out, settings=()):
 
 
 def run_case(config, overrides, out):
-    """Run a case through the solver; returns (status line, case, run path)."""
-    from sphnb.monitors import SimulationError
-    from sphnb.solver import Simulation
+    """Run a case through the solver; returns (status line, case, run path, wall time, steps)."""
+    from sphnb.solver import timed_run
 
     case = load_case(ROOT / "configs" / config, overrides=overrides)
-    sim = Simulation.from_case(case, out_dir=out)
-    t0 = time.perf_counter()
-    try:
-        sim.run(overwrite=True)
-        status = "ok"
-    except SimulationError as err:
-        status = f"stopped: {err}"
-    return status, case, sim.run_path, time.perf_counter() - t0, sim.state.step
+    run = timed_run(case, out, warm_up=False)
+    status = "ok" if run.ok else f"stopped: {run.status}"
+    return status, case, run.sim.run_path, run.wall_s, run.sim.state.step
 
 
 def long_runs(out):
@@ -240,7 +233,7 @@ def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("what", choices=["cfl", "long", "impacts", "still"])
     ap.add_argument("--cfl", default="0.3,0.4,0.5,0.6,0.8,1.0")
-    ap.add_argument("--schemes", default=",".join(SCHEMES))
+    ap.add_argument("--schemes", default=",".join(SCHEME_ORDER))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="cfl: a case override for every run (repeatable), e.g. --set tank.free_slip=true")
     ap.add_argument("--json", default=None, help="default benchmarks/results/stability_<what>.json")

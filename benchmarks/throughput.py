@@ -182,12 +182,12 @@ def phase_times(sim, repeat):
     if f.volume_moments:
         out[MOMENTS] = median_ms(lambda: passes.volume_moments(S, prm, g, (W.moments,), W.nbr), repeat)
     if f.verlet:  # the default integrator's passes (integrate.make_integrator): continuity each pair once
-        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.acc, P.xsph), W.nbr),
+        out[PAIR_PASSES[0]] = median_ms(lambda: passes.momentum_rates(S, prm, g, (P.acc, P.drift), W.nbr),
                                         repeat)
         out[PAIR_PASSES[1]] = median_ms(lambda: passes.continuity_once(S, prm, g, (P.drho,), W.nbr, W.schedule),
                                         repeat)
     else:
-        out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), W.nbr), repeat)
+        out[FUSED] = median_ms(lambda: passes.fluid_rates(S, prm, g, (P.drho, P.acc, P.drift), W.nbr), repeat)
     if hasattr(passes, "surface_force"):
         out["surface force (CSF)"] = median_ms(lambda: passes.surface_force(S, prm, g, (P.acc,), W.nbr), repeat)
     if sim.features.shepard:

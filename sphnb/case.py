@@ -58,7 +58,7 @@ __all__ = [
     "reference_speed",
     "WALL_KINDS",
     "LATTICE_KINDS",
-    "SCHEMES",
+    "SCHEME_LABELS",
     "SURFACE_TENSION_CALIBRATIONS",
     "OUTPUT_FIELDS",
 ]
@@ -71,7 +71,7 @@ WALL_KINDS = schema_key("tank", "wall").labels
 VELOCITY_FIELDS = schema_key("fluid", "velocity_field").labels
 SURFACE_TENSION_MODELS = schema_key("physics", "surface_tension_model").labels
 LATTICE_KINDS = schema_key("lattice", "kind").labels
-SCHEMES = schema_key("physics", "scheme").labels
+SCHEME_LABELS = schema_key("physics", "scheme").labels
 SURFACE_TENSION_CALIBRATIONS = schema_key("physics", "surface_tension_calibration").labels
 
 C0_PER_REFERENCE_SPEED = 10.0
@@ -104,7 +104,7 @@ class CaseError(Exception):
         super().__init__(one_line)
 
 
-def _fail(source: str, detail: str) -> NoReturn:
+def _refuse(source: str, detail: str) -> NoReturn:
     raise CaseError(f"{source}: {detail}")
 
 
@@ -168,13 +168,13 @@ class _Table:
         where = label or f"[{path}]"
         for name in data:
             if name not in self.keys:
-                _fail(source, f"unknown key {name!r} in {where}{_hint(name, self.keys)}")
+                _refuse(source, f"unknown key {name!r} in {where}{_hint(name, self.keys)}")
 
     def key(self, name: str) -> str:
         return f"{self.path}.{name}"
 
     def fail(self, detail: str) -> NoReturn:
-        _fail(self.source, detail)
+        _refuse(self.source, detail)
 
     def has(self, name: str) -> bool:
         return name in self.data
@@ -699,9 +699,9 @@ def load_case(path: str | Path, overrides: Sequence[str] = ()) -> Case:
     try:
         text = Path(path).read_text(encoding="utf-8")
     except UnicodeDecodeError as exc:
-        _fail(source, f"cannot read case file: not valid UTF-8 ({exc.reason} at byte {exc.start})")
+        _refuse(source, f"cannot read case file: not valid UTF-8 ({exc.reason} at byte {exc.start})")
     except OSError as exc:
-        _fail(source, f"cannot read case file: {exc.strerror or exc}")
+        _refuse(source, f"cannot read case file: {exc.strerror or exc}")
     return parse_case(text, source=source, overrides=overrides)
 
 
@@ -727,7 +727,7 @@ def _parse_toml(text: str, source: str) -> dict:
             message = message[: _TOML_END.search(message).start()]
         else:
             where = ""
-        _fail(source, f"TOML syntax error{where}: {message}")
+        _refuse(source, f"TOML syntax error{where}: {message}")
 
 
 # --------------------------------------------------------------------------
@@ -752,29 +752,29 @@ def apply_override(doc: dict, assignment: str, source: str = "<case>") -> None:
     text = str(assignment)
     where = f"--set {text!r}"
     if "=" not in text:
-        _fail(source, f"{where}: expected section.key=value, e.g. --set physics.alpha=0.01")
+        _refuse(source, f"{where}: expected section.key=value, e.g. --set physics.alpha=0.01")
     path, raw = (part.strip() for part in text.split("=", 1))
     parts = path.split(".")
     section = parts[0]
     if section not in SCHEMA:
-        _fail(source, f"{where}: unknown section [{section}]{_hint(section, SCHEMA, '[{}]')}")
+        _refuse(source, f"{where}: unknown section [{section}]{_hint(section, SCHEMA, '[{}]')}")
     allowed = SCHEMA[section]
 
     if section in ARRAY_SECTIONS:
         if len(parts) != 3 or not parts[1].isdigit():
-            _fail(
+            _refuse(
                 source,
                 f"{where}: [[{section}]] is an array of tables: address an entry by its index, "
                 f"e.g. --set {section}.0.{allowed[0]}=...",
             )
         index, key = int(parts[1]), parts[2]
         if key not in allowed:
-            _fail(source, f"{where}: unknown key {key!r} in [[{section}]]{_hint(key, allowed)}")
+            _refuse(source, f"{where}: unknown key {key!r} in [[{section}]]{_hint(key, allowed)}")
         entries = doc.setdefault(section, [])
         if not isinstance(entries, list):
-            _fail(source, f"{where}: {section} in the case file is not an array of tables [[{section}]]")
+            _refuse(source, f"{where}: {section} in the case file is not an array of tables [[{section}]]")
         if index > len(entries):
-            _fail(
+            _refuse(
                 source,
                 f"{where}: there is no {section}[{index}]: the case has {len(entries)} "
                 f"[[{section}]] entries (use index {len(entries)} to add one)",
@@ -784,14 +784,14 @@ def apply_override(doc: dict, assignment: str, source: str = "<case>") -> None:
         target = entries[index]
     else:
         if len(parts) != 2:
-            _fail(source, f"{where}: expected section.key=value, got the path {path!r}")
+            _refuse(source, f"{where}: expected section.key=value, got the path {path!r}")
         key = parts[1]
         if key not in allowed:
-            _fail(source, f"{where}: unknown key {key!r} in [{section}]{_hint(key, allowed)}")
+            _refuse(source, f"{where}: unknown key {key!r} in [{section}]{_hint(key, allowed)}")
         target = doc.setdefault(section, {})
 
     if not isinstance(target, dict):
-        _fail(source, f"{where}: {section} in the case file is not a table")
+        _refuse(source, f"{where}: {section} in the case file is not a table")
     target[key] = _parse_override_value(raw)
     other = _EXCLUSIVE_KEYS.get((section, key))
     if other:
@@ -812,7 +812,7 @@ def _array_section(doc: dict, source: str, name: str, dim: int = 2) -> list[_Tab
     for i, entry in enumerate(doc.get(name, [])):
         path = f"{name}[{i}]"
         if not isinstance(entry, dict):
-            _fail(source, f"{path}: expected a table written as [[{name}]], got {_describe(entry)}")
+            _refuse(source, f"{path}: expected a table written as [[{name}]], got {_describe(entry)}")
         tables.append(_Table(source, path, entry, label=path, dim=dim))
     return tables
 
@@ -821,15 +821,15 @@ def _check_top_level(doc: dict, source: str) -> None:
     for key, value in doc.items():
         if key in SCHEMA:
             if key in ARRAY_SECTIONS and not isinstance(value, list):
-                _fail(source, f"{key}: expected an array of tables written as [[{key}]], got {_describe(value)}")
+                _refuse(source, f"{key}: expected an array of tables written as [[{key}]], got {_describe(value)}")
             if key not in ARRAY_SECTIONS and not isinstance(value, dict):
-                _fail(source, f"{key}: expected a single table written as [{key}], got {_describe(value)}")
+                _refuse(source, f"{key}: expected a single table written as [{key}], got {_describe(value)}")
             continue
         if isinstance(value, (dict, list)):
-            _fail(source, f"unknown section [{key}]{_hint(key, SCHEMA, '[{}]')}")
+            _refuse(source, f"unknown section [{key}]{_hint(key, SCHEMA, '[{}]')}")
         owners = [name for name, keys in SCHEMA.items() if key in keys]
         hint = f" (did you mean {owners[0]}.{key}?)" if owners else ""
-        _fail(source, f"unknown top-level key {key!r}: keys belong inside a section such as [case]{hint}")
+        _refuse(source, f"unknown top-level key {key!r}: keys belong inside a section such as [case]{hint}")
 
 
 def _default_name(source: str) -> str:
@@ -867,7 +867,7 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
     names = [p.name for p in probes] + [g.name for g in gauges]
     for i, n in enumerate(names):
         if n in names[:i]:
-            _fail(source, f"probe/gauge name {n!r} is used twice: names must be unique")
+            _refuse(source, f"probe/gauge name {n!r} is used twice: names must be unique")
 
     _check_geometry(source, tank, lattice, h, fluids, droplets)
     _check_size(source, tank, lattice, h)
@@ -1127,7 +1127,7 @@ def _read_output(t: _Table, name: str, time: Time) -> Output:
 def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, droplets) -> None:
     """Check that the bodies fit the tank, resolve on the lattice and do not overlap."""
     if not fluids and not droplets:
-        _fail(source, "the case has no fluid: add a [[fluid]] block or a [[droplet]]")
+        _refuse(source, "the case has no fluid: add a [[fluid]] block or a [[droplet]]")
     lengths = tank.lengths
     dim = len(lengths)
     labels = "xyz"[:dim]
@@ -1141,15 +1141,15 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
         body = f"fluid[{i}]"
         for axis, label in enumerate(labels):
             if block.lower[axis] < -tol:
-                _fail(source, f"{body} lies partly outside the tank: lower {label} = "
+                _refuse(source, f"{body} lies partly outside the tank: lower {label} = "
                               f"{block.lower[axis]!r} is below 0 ({tank_text})")
             if block.upper[axis] > lengths[axis] + tol:
-                _fail(source, f"{body} lies partly outside the tank: upper {label} = "
+                _refuse(source, f"{body} lies partly outside the tank: upper {label} = "
                               f"{block.upper[axis]!r} exceeds {size_keys[axis]} = {lengths[axis]!r} ({tank_text})")
         for axis, label in enumerate(extents):
             extent = block.upper[axis] - block.lower[axis]
             if extent < 2.0 * spacing * (1 - 1e-9):
-                _fail(source, f"{body} is too small for the lattice: its {label} {_g(extent)} is less "
+                _refuse(source, f"{body} is too small for the lattice: its {label} {_g(extent)} is less "
                               f"than 2 x lattice.spacing = {_g(2.0 * spacing)}: reduce lattice.spacing "
                               "or enlarge the block")
 
@@ -1163,14 +1163,14 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
                                                               ("front", "back"))
             low = f"the floor {label} = 0" if vertical else "0"
             if c[axis] - r < -tol:
-                _fail(source, f"{body} lies partly outside the tank: its {near} {label} = centre {label} - radius "
+                _refuse(source, f"{body} lies partly outside the tank: its {near} {label} = centre {label} - radius "
                               f"= {_g(c[axis] - r)} is below {low} ({tank_text})")
             if c[axis] + r > lengths[axis] + tol:
-                _fail(source, f"{body} lies partly outside the tank: its {far} {label} = centre {label} + "
+                _refuse(source, f"{body} lies partly outside the tank: its {far} {label} = centre {label} + "
                               f"radius = {_g(c[axis] + r)} exceeds {size_keys[axis]} = {lengths[axis]!r} "
                               f"({tank_text})")
         if r < spacing * (1 - 1e-9):
-            _fail(source, f"{body} is too small for the lattice: its radius {r!r} is less than "
+            _refuse(source, f"{body} is too small for the lattice: its radius {r!r} is less than "
                           f"lattice.spacing = {spacing!r}: reduce lattice.spacing or enlarge the droplet")
 
     for j, second in enumerate(fluids):
@@ -1179,7 +1179,7 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
             hi = [min(a, b) for a, b in zip(first.upper, second.upper)]
             if all(u - l > tol for l, u in zip(lo, hi)):
                 region = " x ".join(f"[{_g(l)}, {_g(u)}]" for l, u in zip(lo, hi))
-                _fail(source, f"fluid[{j}] overlaps fluid[{i}] (they share the region {region}): fluid "
+                _refuse(source, f"fluid[{j}] overlaps fluid[{i}] (they share the region {region}): fluid "
                               "bodies must not intersect")
 
     for j, second in enumerate(droplets):
@@ -1187,18 +1187,18 @@ def _check_geometry(source, tank: Tank, lattice: Lattice, h: float, fluids, drop
             distance = math.dist(first.centre, second.centre)
             reach = first.radius + second.radius
             if distance < reach - tol:
-                _fail(source, f"droplet[{j}] overlaps droplet[{i}] (their centres are {_g(distance)} apart, "
+                _refuse(source, f"droplet[{j}] overlaps droplet[{i}] (their centres are {_g(distance)} apart, "
                               f"less than the sum of their radii {_g(reach)}): fluid bodies must not intersect")
 
     for i, drop in enumerate(droplets):
         for j, block in enumerate(fluids):
             why = _droplet_block_overlap(drop, block, shape)
             if why:
-                _fail(source, f"droplet[{i}] overlaps fluid[{j}] ({why}): fluid bodies must not intersect")
+                _refuse(source, f"droplet[{i}] overlaps fluid[{j}] ({why}): fluid bodies must not intersect")
 
     half_side = min(lengths) / 2.0
     if 2.0 * h >= half_side:
-        _fail(source, f"kernel support 2h = {_g(2.0 * h)} is not smaller than half the smaller tank "
+        _refuse(source, f"kernel support 2h = {_g(2.0 * h)} is not smaller than half the smaller tank "
                       f"side ({_g(half_side)}): reduce smoothing.h or lattice.spacing, or enlarge the tank")
 
 
@@ -1249,7 +1249,7 @@ def _check_size(source, tank: Tank, lattice: Lattice, h: float) -> None:
     for what, count, fix in _element_counts(tank, lattice, h):
         if not count <= MAX_ELEMENTS:
             size = " x ".join(f"{n:g} m" for n in tank.lengths)
-            _fail(source, f"the tank ({size}) at lattice.spacing = "
+            _refuse(source, f"the tank ({size}) at lattice.spacing = "
                           f"{lattice.spacing:g} m would need about {count:.3g} {what} (limit "
                           f"{MAX_ELEMENTS:.0e}): {fix}")
 
@@ -1301,7 +1301,7 @@ def _checked_reference_speed(source, tank: Tank, fluids, droplets, physics: Phys
     speeds = dict(_body_speeds(tank.lengths, fluids, droplets, physics.gravity))
     for body, speed in speeds.items():
         if not math.isfinite(speed):
-            _fail(source, f"{body}: its reference speed (from physics.gravity and its size, velocity and "
+            _refuse(source, f"{body}: its reference speed (from physics.gravity and its size, velocity and "
                           f"velocity field) is {speed}: use values of a physical size")
     return max(speeds.values(), default=0.0)
 
@@ -1313,12 +1313,12 @@ def _check_densities(source, lattice: Lattice, fluids, physics: Physics) -> None
     stiffness = tait_stiffness(rho0, c0, gamma)
     if not _usable(stiffness):
         c0_text = f"{_g(c0)} (auto)" if physics.c0_auto else repr(c0)
-        _fail(source, f"the Tait stiffness B = rho0 c0^2 / gamma = {_g(stiffness)} Pa (physics.rho0 = {rho0!r}, "
+        _refuse(source, f"the Tait stiffness B = rho0 c0^2 / gamma = {_g(stiffness)} Pa (physics.rho0 = {rho0!r}, "
                       f"physics.c0 = {c0_text}, physics.gamma = {gamma!r}) is beyond what floating point "
                       "can compute with")
     area = lattice.particle_area
     if not _usable(rho0 * area):
-        _fail(source, f"physics.rho0 = {rho0!r} and lattice.spacing = {lattice.spacing!r} give a particle "
+        _refuse(source, f"physics.rho0 = {rho0!r} and lattice.spacing = {lattice.spacing!r} give a particle "
                       f"mass of {_g(rho0 * area)} kg{'/m' if lattice.dimension == 2 else ''}, beyond what "
                       "floating point can compute with")
     g = -physics.gravity[-1]
@@ -1327,13 +1327,13 @@ def _check_densities(source, lattice: Lattice, fluids, physics: Physics) -> None
         if block.hydrostatic and g > 0.0:
             bottom = hydrostatic_density(block.upper[-1] - block.lower[-1], rho0, stiffness, gamma, g)
             if not _usable(bottom * area):
-                _fail(source, f"fluid[{i}]: its hydrostatic density at the bottom is {_g(bottom)} kg/m^3 "
+                _refuse(source, f"fluid[{i}]: its hydrostatic density at the bottom is {_g(bottom)} kg/m^3 "
                               "(from physics.rho0, physics.gravity, physics.c0 and its height), beyond what "
                               "floating point can compute with")
         elif block.velocity_field == VelocityField.TAYLOR_GREEN:
             swing = 0.5 * rho0 * block.amplitude * block.amplitude  # the largest |p| of the field
             if not swing < stiffness:
-                _fail(source, f"fluid[{i}].amplitude = {block.amplitude!r}: the Taylor-Green pressure swing "
+                _refuse(source, f"fluid[{i}].amplitude = {block.amplitude!r}: the Taylor-Green pressure swing "
                               f"rho0 A^2 / 2 = {_g(swing)} Pa is not below the Tait stiffness B = "
                               f"{_g(stiffness)} Pa, so the initial density would be negative: raise "
                               "physics.c0 or lower the amplitude")

@@ -16,7 +16,7 @@ from . import __version__
 EXIT_BAD_INPUT, EXIT_UNSTABLE, EXIT_INTERRUPTED = 2, 3, 130
 
 
-def _fail(message, code):
+def _exit_with(message, code):
     click.echo(f"sphnb: error: {message}", err=True)
     sys.exit(code)
 
@@ -28,7 +28,7 @@ def _set_threads(threads):
 
     limit = numba.config.NUMBA_NUM_THREADS
     if not 1 <= threads <= limit:
-        _fail(f"--threads {threads}: allowed 1 to {limit} on this machine", EXIT_BAD_INPUT)
+        _exit_with(f"--threads {threads}: allowed 1 to {limit} on this machine", EXIT_BAD_INPUT)
     numba.set_num_threads(threads)
 
 
@@ -85,17 +85,17 @@ def _execute(sim, end_time, quiet, overwrite=False):
         result = sim.run(t_end=end_time, progress=display, overwrite=overwrite)
     except (OutputError, CheckpointError, ConfigurationError) as err:
         display.finish()
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
     except SimulationError as err:
         display.finish()
-        _fail(str(err), EXIT_UNSTABLE)
+        _exit_with(str(err), EXIT_UNSTABLE)
     except OSError as err:  # an unwritable directory, a full disk, ...
         display.finish()
-        _fail(_os_error_text(err, sim.out_dir), EXIT_BAD_INPUT)
+        _exit_with(_os_error_text(err, sim.out_dir), EXIT_BAD_INPUT)
     except KeyboardInterrupt as err:
         display.finish()
         what = str(err) or "SIGINT"
-        _fail(f"interrupted by {what} at step {sim.state.step}, t = {sim.state.t:.6g} s; checkpoint written: "
+        _exit_with(f"interrupted by {what} at step {sim.state.step}, t = {sim.state.t:.6g} s; checkpoint written: "
               f"continue with `sphnb resume {sim.checkpoint_path}`", EXIT_INTERRUPTED)
     display.finish()
     if not quiet:
@@ -122,7 +122,7 @@ def _load(case_path, overrides):
     try:
         return load_case(case_path, overrides=overrides)
     except CaseError as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
 
 
 def _say_if_compiling(sim, quiet):
@@ -139,11 +139,11 @@ def _simulation(case, out):
     try:
         return Simulation.from_case(case, out_dir=out)
     except (CaseError, ConfigurationError, ValueError) as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
     except ArithmeticError as err:  # an extreme case value that the guards did not foresee
-        _fail(f"{case.source}: the case's numbers overflow ({err}): check its extreme values", EXIT_BAD_INPUT)
+        _exit_with(f"{case.source}: the case's numbers overflow ({err}): check its extreme values", EXIT_BAD_INPUT)
     except MemoryError:
-        _fail(f"{case.source}: not enough memory for this case's particles and grid: make the tank smaller or "
+        _exit_with(f"{case.source}: not enough memory for this case's particles and grid: make the tank smaller or "
               "the spacing larger", EXIT_BAD_INPUT)
 
 
@@ -171,7 +171,7 @@ def run(case_file, out, end_time, threads, overrides, overwrite, quiet):
     _set_threads(threads)
     case = _load(case_file, overrides)
     if end_time is not None and not end_time > 0:
-        _fail(f"--end-time {end_time}: must be positive", EXIT_BAD_INPUT)
+        _exit_with(f"--end-time {end_time}: must be positive", EXIT_BAD_INPUT)
     sim = _simulation(case, out)
     _say_if_compiling(sim, quiet)
     if not quiet:
@@ -197,10 +197,10 @@ def resume(checkpoint, end_time, threads, quiet):
     try:
         sim = Simulation.from_checkpoint(checkpoint)
     except (CheckpointError, CaseError, OutputError, SimulationError) as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
     t_end = end_time if end_time is not None else sim.case.time.end
     if t_end <= sim.state.t:
-        _fail(f"{checkpoint}: the run is already at t = {sim.state.t:g} s (end {t_end:g} s): "
+        _exit_with(f"{checkpoint}: the run is already at t = {sim.state.t:g} s (end {t_end:g} s): "
               f"pass a later --end-time to go further", EXIT_BAD_INPUT)
     _say_if_compiling(sim, quiet)
     if not quiet:
@@ -289,12 +289,12 @@ def info(file):
 
     path = Path(file)
     if not path.exists():
-        _fail(f"{file}: no such file", EXIT_BAD_INPUT)
+        _exit_with(f"{file}: no such file", EXIT_BAD_INPUT)
     try:
         with open_readonly(path) as f:  # waits out a frame that a running run is writing
             fmt = f.attrs.get("format", "")
     except OSError as err:
-        _fail(f"{file}: not a readable HDF5 file ({str(err).splitlines()[0]})", EXIT_BAD_INPUT)
+        _exit_with(f"{file}: not a readable HDF5 file ({str(err).splitlines()[0]})", EXIT_BAD_INPUT)
     try:
         if fmt == "sphnb-run":
             attrs = read_run_attrs(path)
@@ -315,9 +315,9 @@ def info(file):
             click.echo(f"run file      {path.parent / attrs.get('run_file', '?')}")
             click.echo(f"written by    sphnb {attrs.get('sphnb_version')}, {attrs.get('threads')} thread(s)")
         else:
-            _fail(f"{file}: not an sphnb run file or checkpoint", EXIT_BAD_INPUT)
+            _exit_with(f"{file}: not an sphnb run file or checkpoint", EXIT_BAD_INPUT)
     except (OutputError, CheckpointError) as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
 
 
 @main.command()
@@ -339,15 +339,15 @@ def validate(cases, out, quick, threads):
     names = list(cases) or list(CASES)
     unknown = [n for n in names if n not in CASES]
     if unknown:
-        _fail(f"unknown validation case {unknown[0]!r}: choose from {', '.join(CASES)}", EXIT_BAD_INPUT)
+        _exit_with(f"unknown validation case {unknown[0]!r}: choose from {', '.join(CASES)}", EXIT_BAD_INPUT)
     from .case import CaseError
 
     try:
         run_validation(names, out, level="quick" if quick else "full", log=click.echo)
     except CaseError as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
     except OSError as err:  # a shipped case missing from a broken install, an unwritable --out, ...
-        _fail(_os_error_text(err, out) if err.filename else str(err), EXIT_BAD_INPUT)
+        _exit_with(_os_error_text(err, out) if err.filename else str(err), EXIT_BAD_INPUT)
     click.echo(f"wrote {Path(out) / 'validation.md'}, {Path(out) / 'validation.json'} and one PNG per case")
 
 
@@ -359,15 +359,15 @@ def _pictures(action):
     try:
         return action()
     except (OutputError, CaseError, ValueError) as err:
-        _fail(str(err), EXIT_BAD_INPUT)
+        _exit_with(str(err), EXIT_BAD_INPUT)
     except OSError as err:
-        _fail(_os_error_text(err, "output"), EXIT_BAD_INPUT)
+        _exit_with(_os_error_text(err, "output"), EXIT_BAD_INPUT)
 
 
 def _run_file(value):
     path = Path(value)
     if not path.is_file():
-        _fail(f"{path}: no such run file", EXIT_BAD_INPUT)
+        _exit_with(f"{path}: no such run file", EXIT_BAD_INPUT)
     return path
 
 
@@ -413,7 +413,7 @@ def render(run_file, times, field, columns, dpi, out, slice_at, thickness, proje
     try:
         wanted = [float(t) for t in times.split(",")] if times else None
     except ValueError:
-        _fail(f"--times {times!r}: give comma-separated numbers, e.g. --times 0.3,0.6,1.2", EXIT_BAD_INPUT)
+        _exit_with(f"--times {times!r}: give comma-separated numbers, e.g. --times 0.3,0.6,1.2", EXIT_BAD_INPUT)
     t0 = time.perf_counter()
     png = _pictures(lambda: draw(path, wanted, field, out, columns, dpi=dpi, slice_at=slice_at,
                                  thickness=thickness, project=project))

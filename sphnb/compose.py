@@ -23,7 +23,7 @@ memory, its home: the output it ends in, or a column of a scratch array the call
 after the outputs (`OnceForm.scratch_columns`), so that the shares of a particle's other
 pairs can be added to it.
 
-The tuples of sums and factors are rebuilt with static slices (`acc[:K] + (v,) + acc[K1:]`
+The tuples of sums and factors are rebuilt with static slices (`sums[:K] + (v,) + sums[K1:]`
 with K a closure constant), which compile to register moves; every function here is
 inlined into the shell's loop.
 """
@@ -81,24 +81,24 @@ def _tuple_maker(makers):
 
 
 def _getter(idx):
-    """acc -> acc[idx[0]] for one index, else the tuple of acc[k] for k in idx."""
+    """sums -> sums[idx[0]] for one index, else the tuple of sums[k] for k in idx."""
     if len(idx) == 1:
         K = idx[0]
 
         @inline
-        def get(acc):
-            return acc[K]
+        def get(sums):
+            return sums[K]
         return get
     K, rest = idx[0], _getter(idx[1:])
     if len(idx) == 2:
         @inline
-        def get_pair(acc):
-            return (acc[K], rest(acc))
+        def get_pair(sums):
+            return (sums[K], rest(sums))
         return get_pair
 
     @inline
-    def get_many(acc):
-        return (acc[K],) + rest(acc)
+    def get_many(sums):
+        return (sums[K],) + rest(sums)
     return get_many
 
 
@@ -106,26 +106,26 @@ def _setter(k):
     K, K1 = k, k + 1
 
     @inline
-    def put(acc, value):
-        return acc[:K] + (value,) + acc[K1:]
+    def put(sums, value):
+        return sums[:K] + (value,) + sums[K1:]
     return put
 
 
 def _putter(idx):
-    """(acc, values) -> acc with acc[idx[n]] = values[n] (values a single value for one index)."""
+    """(sums, values) -> sums with sums[idx[n]] = values[n] (values a single value for one index)."""
     first = _setter(idx[0])
     if len(idx) == 1:
         return first
     rest = _putter(idx[1:])
     if len(idx) == 2:
         @inline
-        def put_pair(acc, values):
-            return rest(first(acc, values[0]), values[1])
+        def put_pair(sums, values):
+            return rest(first(sums, values[0]), values[1])
         return put_pair
 
     @inline
-    def put_many(acc, values):
-        return rest(first(acc, values[0]), values[1:])
+    def put_many(sums, values):
+        return rest(first(sums, values[0]), values[1:])
     return put_many
 
 
@@ -214,8 +214,8 @@ class _Layout:
         self.no_factors = _tuple_maker([_zero_maker(SCALAR, dim) for _ in self.factor])
 
     def steps(self, terms, mirror):
-        """The fold of `terms` over the state (acc, factors) or, with `mirror`, over
-        (acc, share, factors, share factors)."""
+        """The fold of `terms` over the state (sums, factors) or, with `mirror`, over
+        (sums, share, factors, share factors)."""
         out = []
         for k, t in enumerate(terms):
             if t.pair is None:
@@ -241,34 +241,34 @@ class _Layout:
             if not mirror:
                 @inline
                 def along(q, own, prm, state):
-                    acc, f = state
-                    return acc, put_f(f, f[F] + pair(q, own, prm))
+                    sums, f = state
+                    return sums, put_f(f, f[F] + pair(q, own, prm))
                 return along
 
             @inline
             def along_once(q, own, prm, state):
-                acc, share, f, fs = state
-                return acc, share, put_f(f, f[F] + pair(q, own, prm)), put_f(fs, fs[F] + share_fn(q, own, prm))
+                sums, share, f, fs = state
+                return sums, share, put_f(f, f[F] + pair(q, own, prm)), put_f(fs, fs[F] + share_fn(q, own, prm))
             return along_once
         idx = tuple(self.index[c] for c in t.sums)
         get, put = _getter(idx), _putter(idx)
         if not mirror:
             @inline
             def add(q, own, prm, state):
-                acc, f = state
-                return put(acc, pair(q, own, prm, get(acc))), f
+                sums, f = state
+                return put(sums, pair(q, own, prm, get(sums))), f
             return add
         if share_fn is None:  # a wall-only term: walls take no share
             @inline
             def add_own(q, own, prm, state):
-                acc, share, f, fs = state
-                return put(acc, pair(q, own, prm, get(acc))), share, f, fs
+                sums, share, f, fs = state
+                return put(sums, pair(q, own, prm, get(sums))), share, f, fs
             return add_own
 
         @inline
         def add_both(q, own, prm, state):
-            acc, share, f, fs = state
-            return put(acc, pair(q, own, prm, get(acc))), put(share, share_fn(q, own, prm, get(share))), f, fs
+            sums, share, f, fs = state
+            return put(sums, pair(q, own, prm, get(sums))), put(share, share_fn(q, own, prm, get(share))), f, fs
         return add_both
 
     def _flush(self, channel, mirror):
@@ -277,14 +277,14 @@ class _Layout:
         if not mirror:
             @inline
             def flush(q, own, prm, state):
-                acc, f = state
-                return put(acc, axpy(acc[K], f[F], q.grad)), f
+                sums, f = state
+                return put(sums, axpy(sums[K], f[F], q.grad)), f
             return flush
 
         @inline
         def flush_once(q, own, prm, state):
-            acc, share, f, fs = state
-            return put(acc, axpy(acc[K], f[F], q.grad)), put(share, axpy(share[K], fs[F], q.grad)), f, fs
+            sums, share, f, fs = state
+            return put(sums, axpy(sums[K], f[F], q.grad)), put(share, axpy(share[K], fs[F], q.grad)), f, fs
         return flush_once
 
     def initial(self):
@@ -296,13 +296,13 @@ class _Layout:
                 put, start = _putter(tuple(self.index[c] for c in t.sums)), t.start
 
                 @inline
-                def from_start(own, prm, acc, put=put, start=start):
-                    return put(acc, start(own, prm))
+                def from_start(own, prm, sums, put=put, start=start):
+                    return put(sums, start(own, prm))
                 steps.append(from_start)
         return _initial_chain(zeros_, steps)
 
     def finishes(self):
-        """(own, prm, acc) -> acc after every term's finish, in list order."""
+        """(own, prm, sums) -> sums after every term's finish, in list order."""
         steps = []
         for t in self.spec.terms:
             if t.finish is None:
@@ -312,13 +312,13 @@ class _Layout:
             fn = t.finish
 
             @inline
-            def finish(own, prm, acc, get=get, put=put, fn=fn):
-                return put(acc, fn(own, prm, get(acc)))
+            def finish(own, prm, sums, get=get, put=put, fn=fn):
+                return put(sums, fn(own, prm, get(sums)))
             steps.append(finish)
         return _acc_chain(steps)
 
     def store(self):
-        """(i, acc, out) storing the outputs of the spec."""
+        """(i, sums, out) storing the outputs of the spec."""
         steps = [_store_one(self.index[o.channel], self.shape[o.channel], o, self.dim) for o in self.spec.outputs]
         return _out_chain(steps)
 
@@ -358,29 +358,29 @@ def _initial_chain(zeros_, steps):
 def _acc_chain(steps):
     if not steps:
         @inline
-        def same(own, prm, acc):
-            return acc
+        def same(own, prm, sums):
+            return sums
         return same
     head, rest = steps[0], _acc_chain(steps[1:])
 
     @inline
-    def step(own, prm, acc):
-        return rest(own, prm, head(own, prm, acc))
+    def step(own, prm, sums):
+        return rest(own, prm, head(own, prm, sums))
     return step
 
 
 def _out_chain(steps):
     if not steps:
         @inline
-        def nothing(i, acc, out):
+        def nothing(i, sums, out):
             pass
         return nothing
     head, rest = steps[0], _out_chain(steps[1:])
 
     @inline
-    def step(i, acc, out):
-        head(i, acc, out)
-        rest(i, acc, out)
+    def step(i, sums, out):
+        head(i, sums, out)
+        rest(i, sums, out)
     return step
 
 
@@ -389,33 +389,33 @@ def _width(shape, dim):
 
 
 def _store_one(k, shape, output, dim):
-    """Store (or add) acc[k] into out[output.array] (one array per statement: numba loses stores
+    """Store (or add) sums[k] into out[output.array] (one array per statement: numba loses stores
     to arrays unpacked from a tuple)."""
     K, A, W, ADD = k, output.array, _width(shape, dim), output.add
     if output.column is None and W == 1:
         @inline
-        def store_scalar(i, acc, out):
+        def store_scalar(i, sums, out):
             a = out[A]
             if ADD:
-                a[i] += acc[K]
+                a[i] += sums[K]
             else:
-                a[i] = acc[K]
+                a[i] = sums[K]
         return store_scalar
     C = 0 if output.column is None else output.column
     if W == 1:
         @inline
-        def store_column(i, acc, out):
+        def store_column(i, sums, out):
             a = out[A]
             if ADD:
-                a[i, C] += acc[K]
+                a[i, C] += sums[K]
             else:
-                a[i, C] = acc[K]
+                a[i, C] = sums[K]
         return store_column
 
     @inline
-    def store_row(i, acc, out):
+    def store_row(i, sums, out):
         a = out[A]
-        v = acc[K]
+        v = sums[K]
         for n in range(W):
             if ADD:
                 a[i, C + n] += v[n]
@@ -456,18 +456,18 @@ def gather_parts(spec, dim, features):
         return own, initial(own, prm)
 
     @inline
-    def pair(i, j, d, r2, S, prm, own, acc):
+    def pair(i, j, d, r2, S, prm, own, sums):
         k = S.kind[j]
         if REPULSIVE and k == REPULSIVE_WALL:
-            return wall_fold(make_wall_pair(own, j, d, r2, k, S, prm)[1], own, prm, (acc, no_factors()))[0]
+            return wall_fold(make_wall_pair(own, j, d, r2, k, S, prm)[1], own, prm, (sums, no_factors()))[0]
         taken, q = make_pair(own, j, d, r2, k, S, prm)
         if not taken:
-            return acc
-        return fold(q, own, prm, (acc, no_factors()))[0]
+            return sums
+        return fold(q, own, prm, (sums, no_factors()))[0]
 
     @inline
-    def end(i, own, acc, S, prm, out):
-        store(i, finishes(make_end(i, S, prm, own), prm, acc), out)
+    def end(i, own, sums, S, prm, out):
+        store(i, finishes(make_end(i, S, prm, own), prm, sums), out)
 
     near, near_pair = _near_sweep(L, near_terms, dim, features) if near_terms else (None, None)
     wants = _wanted(spec) if spec.direct else None
@@ -487,8 +487,8 @@ def _near_sweep(L, near_terms, dim, features):
         return within(r2, prm) & (S.kind[j] == FLUID)
 
     @inline
-    def near_pair(i, j, d, r2, S, prm, own, acc):
-        return near_fold(make_near_pair(own, j, d, r2, FLUID, S, prm)[1], own, prm, (acc, no_factors()))[0]
+    def near_pair(i, j, d, r2, S, prm, own, sums):
+        return near_fold(make_near_pair(own, j, d, r2, FLUID, S, prm)[1], own, prm, (sums, no_factors()))[0]
 
     return near, near_pair
 
@@ -560,16 +560,16 @@ def once_parts(spec, dim, features, outputs):
         return make_own(i, S, prm), zeros_()
 
     @inline
-    def terms(a, b, d, r2, S, prm, own, acc):
-        k = S.kind[b]
+    def terms(i, j, d, r2, S, prm, own, sums):
+        k = S.kind[j]
         if REPULSIVE and k == REPULSIVE_WALL:
-            q = make_wall_pair(own, b, d, r2, k, S, prm)[1]
-            state = wall_fold(q, own, prm, (acc, zeros_(), no_factors(), no_factors()))
+            q = make_wall_pair(own, j, d, r2, k, S, prm)[1]
+            state = wall_fold(q, own, prm, (sums, zeros_(), no_factors(), no_factors()))
             return state[0], state[1]
-        taken, q = make_pair(own, b, d, r2, k, S, prm)
+        taken, q = make_pair(own, j, d, r2, k, S, prm)
         if not taken:
-            return acc, zeros_()
-        state = fold(q, own, prm, (acc, zeros_(), no_factors(), no_factors()))
+            return sums, zeros_()
+        state = fold(q, own, prm, (sums, zeros_(), no_factors(), no_factors()))
         return state[0], state[1]
 
     @inline
@@ -592,72 +592,72 @@ def _add_one(k, shape, home, dim):
     C = 0 if home.column is None else home.column
     if home.column is None and W == 1:
         @inline
-        def add_scalar(i, acc, out):
+        def add_scalar(i, sums, out):
             a = out[A]
-            a[i] += acc[K]
+            a[i] += sums[K]
         return add_scalar
     if W == 1:
         @inline
-        def add_column(i, acc, out):
+        def add_column(i, sums, out):
             a = out[A]
             if FLAGGED:
-                a[i, C] = max(a[i, C], acc[K])
+                a[i, C] = max(a[i, C], sums[K])
             else:
-                a[i, C] += acc[K]
+                a[i, C] += sums[K]
         return add_column
 
     @inline
-    def add_row(i, acc, out):
+    def add_row(i, sums, out):
         a = out[A]
-        v = acc[K]
+        v = sums[K]
         for n in range(W):
             a[i, C + n] += v[n]
     return add_row
 
 
 def _load_one(k, shape, home, dim):
-    """(i, out, acc) -> acc with channel k read from its home."""
+    """(i, out, sums) -> sums with channel k read from its home."""
     A, W, DIM = home.array, _width(shape, dim), dim
     C = 0 if home.column is None else home.column
     put = _setter(k)
     if home.column is None and W == 1:
         @inline
-        def load_scalar(i, out, acc):
-            return put(acc, out[A][i])
+        def load_scalar(i, out, sums):
+            return put(sums, out[A][i])
         return load_scalar
     if W == 1:
         @inline
-        def load_column(i, out, acc):
-            return put(acc, out[A][i, C])
+        def load_column(i, out, sums):
+            return put(sums, out[A][i, C])
         return load_column
     if shape == VECTOR and DIM == 2:
         @inline
-        def load_vector2(i, out, acc):
+        def load_vector2(i, out, sums):
             a = out[A]
-            return put(acc, (a[i, C], a[i, C + 1]))
+            return put(sums, (a[i, C], a[i, C + 1]))
         return load_vector2
     if shape == VECTOR:
         @inline
-        def load_vector3(i, out, acc):
+        def load_vector3(i, out, sums):
             a = out[A]
-            return put(acc, (a[i, C], a[i, C + 1], a[i, C + 2]))
+            return put(sums, (a[i, C], a[i, C + 1], a[i, C + 2]))
         return load_vector3
 
     @inline
-    def load_matrix_row(i, out, acc):
-        return put(acc, load_matrix(out[A], i, C, DIM))
+    def load_matrix_row(i, out, sums):
+        return put(sums, load_matrix(out[A], i, C, DIM))
     return load_matrix_row
 
 
 def _acc_load_chain(steps):
     if not steps:
         @inline
-        def same(i, out, acc):
-            return acc
+        def same(i, out, sums):
+            return sums
         return same
     head, rest = steps[0], _acc_load_chain(steps[1:])
 
     @inline
-    def step(i, out, acc):
-        return rest(i, out, head(i, out, acc))
+    def step(i, out, sums):
+        return rest(i, out, head(i, out, sums))
     return step

@@ -30,7 +30,7 @@ from .physics.eos import RHO0, each_material, tait_elastic_energy
 from .physics.shifting import FREE_SURFACE_DIV_R_SHARE
 
 
-def energy_budget(state, prm, passes, g):
+def energy_budget(state, prm, passes, grid):
     """Kinetic, potential, elastic and surface energy and their total (J, or J/m in 2-D)."""
     particles = state.particles
     f = particles.kind == FLUID
@@ -41,7 +41,7 @@ def energy_budget(state, prm, passes, g):
     elastic = 0.0
     for mat, mine in each_material(state.work.materials, particles.material[f]):
         elastic += float(np.sum(m[mine] * tait_elastic_energy(rho[mine], mat.rho0, mat.b, mat.gamma, prm.p_b)))
-    surface = passes.features.tension.surface_energy(state, prm, passes, g)
+    surface = passes.features.tension.surface_energy(state, prm, passes, grid)
     return {"kinetic_energy": kinetic, "potential_energy": potential, "elastic_energy": elastic,
             "surface_energy": surface, "total_energy": kinetic + potential + elastic + surface}
 
@@ -62,10 +62,10 @@ def bulk_diagnostics(particles, materials):
     return out
 
 
-def free_surface_flag(state, prm, passes, g):
+def free_surface_flag(state, prm, passes, grid):
     """int8 flag of the free-surface fluid particles, div r < 0.75 dim, on the current (sorted)
     State. It overwrites the moments buffer with the values the next step computes anyway."""
-    _, div_r = passes.colour_gradient(state, prm, g)
+    _, div_r = passes.colour_gradient(state, prm, grid)
     return ((state.kind == FLUID) & (div_r < FREE_SURFACE_DIV_R_SHARE * state.dim)).astype(np.int8)
 
 

@@ -167,10 +167,10 @@ def make_stepper(dim, periodic, materials=1, cache=True):
             pid[k] = tp[k]
 
     @jit
-    def sort_particles(P, W, g, V, R):
+    def sort_particles(P, W, grid, V, R):
         """Bin into cells and reorder (V, R: see reorder); returns (first row outside the grid or
         -1, fullest cell)."""
-        bad, most = counting_sort(P.x, P.kind, g, W.cell_of, W.cell_start, W.order, W.cell)
+        bad, most = counting_sort(P.x, P.kind, grid, W.cell_of, W.cell_start, W.order, W.cell)
         if bad < 0:
             reorder(P, W, V, R)
         return bad, most
@@ -186,11 +186,11 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         return beside
 
     @jit
-    def left_the_domain(xi, g, ctl):
+    def left_the_domain(xi, grid, ctl):
         """Outside the grid, or above a side wall's top and beside the tank: gone over the wall.
         (A drop that clears the wall's top comes down on the wall's particles or outside the
         tank, and cannot come back in.) The health check (`inspect`) uses the same rule."""
-        return cell_index(xi, g, DIM) < 0 or (xi[VERTICAL] >= ctl.top and beside_the_tank(xi, ctl))
+        return cell_index(xi, grid, DIM) < 0 or (xi[VERTICAL] >= ctl.top and beside_the_tank(xi, ctl))
 
     @jit
     def drift_particle(x, u_x, i, dt, lengths):
@@ -201,15 +201,15 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 x[i, a] = wrap_into_period(x[i, a], lengths[a])
 
     @jit
-    def drift_fluid(x, kind, i, velocity, dt_x, lengths, g, ctl):
+    def drift_fluid(x, kind, i, velocity, dt_x, lengths, grid, ctl):
         """x_i += dt_x velocity (wrapped into the period); with ctl.remove_outflow a fluid particle
         that has left the domain becomes REMOVED."""
         drift_particle(x, velocity, i, dt_x, lengths)
-        if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+        if ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
             kind[i] = REMOVED
 
     @par
-    def kick_drift(P, W, prm, g, ctl, dt_v, dt_x, dt_rho):
+    def kick_drift(P, W, prm, grid, ctl, dt_v, dt_x, dt_rho):
         """v_h = v + dt_v a, x += dt_x (v_h + u), rho_h = rho + dt_rho drho (fluid only); with
         ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED.
         The predictor-corrector's first half: (dt/2, dt, dt/2)."""
@@ -218,24 +218,24 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         rho = P.rho
         acc = P.acc
         drho = P.drho
-        u = P.xsph
+        u = P.drift
         kind = P.kind
         vh = W.vh
         rhoh = W.rhoh
-        lengths = take(g.lx, g.ly, g.lz, DIM)
+        lengths = take(grid.lx, grid.ly, grid.lz, DIM)
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 for a in range(DIM):
                     vh[i, a] = v[i, a] + dt_v * acc[i, a]
                 rhoh[i] = rho[i] + dt_rho * drho[i]
-                drift_fluid(x, kind, i, add(load(vh, i, DIM), load(u, i, DIM)), dt_x, lengths, g, ctl)
+                drift_fluid(x, kind, i, add(load(vh, i, DIM), load(u, i, DIM)), dt_x, lengths, grid, ctl)
             else:
                 for a in range(DIM):
                     vh[i, a] = 0.0
                 rhoh[i] = rho[i]
 
     @par
-    def drift_half(P, g, ctl, half):
+    def drift_half(P, grid, ctl, half):
         """x += dt/2 (v + u), rho += dt/2 drho (fluid only): the first half of a Verlet step; with
         ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED. Walls stay
         at rest."""
@@ -243,13 +243,13 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         v = P.v
         rho = P.rho
         drho = P.drho
-        u = P.xsph
+        u = P.drift
         kind = P.kind
-        lengths = take(g.lx, g.ly, g.lz, DIM)
+        lengths = take(grid.lx, grid.ly, grid.lz, DIM)
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 rho[i] += half * drho[i]
-                drift_fluid(x, kind, i, add(load(v, i, DIM), load(u, i, DIM)), half, lengths, g, ctl)
+                drift_fluid(x, kind, i, add(load(v, i, DIM), load(u, i, DIM)), half, lengths, grid, ctl)
             else:
                 for a in range(DIM):
                     v[i, a] = 0.0
@@ -282,16 +282,16 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                     v[i, a] = 0.0
 
     @par
-    def kick_velocity_drift(P, g, dt):
+    def kick_velocity_drift(P, grid, dt):
         """v += dt a, then x += dt/2 (v + u), for fluid particles: Verlet's velocity step at the
         half-step density and its second half drift."""
         x = P.x  # one assignment per array (see equation_of_state)
         v = P.v
         acc = P.acc
-        u = P.xsph
+        u = P.drift
         kind = P.kind
         half = 0.5 * dt
-        lengths = take(g.lx, g.ly, g.lz, DIM)
+        lengths = take(grid.lx, grid.ly, grid.lz, DIM)
         for i in nb.prange(v.shape[0]):
             if kind[i] == FLUID:
                 for a in range(DIM):
@@ -299,7 +299,7 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 drift_particle(x, add(load(v, i, DIM), load(u, i, DIM)), i, half, lengths)
 
     @par
-    def verlet_close(P, g, ctl, dt):
+    def verlet_close(P, grid, ctl, dt):
         """rho += dt/2 drho for fluid particles, with the density rate of the end of the step;
         then, with ctl.remove_outflow, a fluid particle that has left the domain becomes REMOVED
         (only now: the continuity pass before still saw it in its cell, as fluid)."""
@@ -311,7 +311,7 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 rho[i] += half * drho[i]
-                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), g, ctl):
+                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
                     kind[i] = REMOVED
 
     @jit
@@ -430,52 +430,52 @@ def make_integrator(passes, cache=True):
     jit = nb.njit(cache=cache, error_model="numpy")
 
     @jit
-    def prepare(P, W, prm, g, nbr):
+    def prepare(P, W, prm, grid, nbr):
         """What the pair loops read besides the particles' own state: the dummy-wall state (the
         fluid's Tait pressure and sound speed are already current: the kicks and `initialise`
         compute them) and, where the surface-tension model, shifting or the kernel correction
         read them, the volume moments."""
         S = fields(P, W)
         if DUMMY:
-            wall_state(S, prm, g, (W.p, P.rho, W.c), nbr)
+            wall_state(S, prm, grid, (W.p, P.rho, W.c), nbr)
         if MOMENTS:
-            volume_moments(S, prm, g, (W.moments,), nbr)
+            volume_moments(S, prm, grid, (W.moments,), nbr)
 
     @jit
-    def momentum(P, W, prm, g, nbr):
+    def momentum(P, W, prm, grid, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
         if VERLET:
-            momentum_rates(S, prm, g, (P.acc, P.xsph), nbr)
+            momentum_rates(S, prm, grid, (P.acc, P.drift), nbr)
         else:
-            fluid_rates(S, prm, g, (P.drho, P.acc, P.xsph), nbr)
+            fluid_rates(S, prm, grid, (P.drho, P.acc, P.drift), nbr)
         if SURFACE_FORCE:
-            surface_force(S, prm, g, (P.acc,), nbr)
+            surface_force(S, prm, grid, (P.acc,), nbr)
 
     @jit
-    def continuity(P, W, prm, g, nbr):
+    def continuity(P, W, prm, grid, nbr):
         """drho/dt (Verlet's second pass), with the walls and moments of the same step."""
-        continuity_once(fields(P, W), prm, g, (P.drho,), nbr, (W.blocks, W.colour_start, W.block_owner))  # Work.schedule
+        continuity_once(fields(P, W), prm, grid, (P.drho,), nbr, (W.blocks, W.colour_start, W.block_owner))  # Work.schedule
 
     @jit
-    def evaluate(P, W, prm, g, nbr):
+    def evaluate(P, W, prm, grid, nbr):
         """All rates at the current (sorted) state: `prepare`, then the fused pair loop and [the
         CSF acceleration], or, for Verlet, its two passes at this one state."""
-        prepare(P, W, prm, g, nbr)
-        momentum(P, W, prm, g, nbr)
+        prepare(P, W, prm, grid, nbr)
+        momentum(P, W, prm, grid, nbr)
         if VERLET:
-            continuity(P, W, prm, g, nbr)
+            continuity(P, W, prm, grid, nbr)
 
     @jit
-    def shepard_reset(P, W, prm, g, nbr):
+    def shepard_reset(P, W, prm, grid, nbr):
         """Replace the fluid's density by its Shepard-corrected summation."""
         rho = W.moments[:, 0]  # the moments buffer is free here (the moments come after)
-        shepard_density(fields(P, W), prm, g, (rho,), nbr)
+        shepard_density(fields(P, W), prm, grid, (rho,), nbr)
         copy_into(P.rho, rho)
 
     @jit
-    def advance(P, W, prm, g, ctl, report, t_stop, max_steps):
+    def advance(P, W, prm, grid, ctl, report, t_stop, max_steps):
         """Step from report.t towards t_stop; returns a status code (see FAILURES)."""
         rec = report[0]
         t = rec.t
@@ -509,11 +509,11 @@ def make_integrator(passes, cache=True):
             shepard_due = SHEPARD and ctl.shepard_interval > 0 and (step + 1) % ctl.shepard_interval == 0
             half = 0.5 * dt
             if VERLET:  # x_1/2 = x + dt/2 (v + u), rho_1/2 = rho + dt/2 drho
-                drift_half(P, g, ctl, half)
-                bad, most = sort_particles(P, W, g, P.v, P.rho)
+                drift_half(P, grid, ctl, half)
+                bad, most = sort_particles(P, W, grid, P.v, P.rho)
             else:  # v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho
-                kick_drift(P, W, prm, g, ctl, half, dt, half)
-                bad, most = sort_particles(P, W, g, W.vh, W.rhoh)
+                kick_drift(P, W, prm, grid, ctl, half, dt, half)
+                bad, most = sort_particles(P, W, grid, W.vh, W.rhoh)
             if bad >= 0:
                 rec.bad = bad
                 status = FAIL_DOMAIN
@@ -522,19 +522,19 @@ def make_integrator(passes, cache=True):
             if VERLET:
                 equation_of_state(P, W, prm)  # the pressure of rho_1/2
                 if shepard_due:
-                    shepard_reset(P, W, prm, g, nbr)
+                    shepard_reset(P, W, prm, grid, nbr)
                     equation_of_state(P, W, prm)
-                prepare(P, W, prm, g, nbr)
-                momentum(P, W, prm, g, nbr)  # a(x_1/2, rho_1/2), u
-                kick_velocity_drift(P, g, dt)  # v_n+1 = v + dt a, x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
-                continuity(P, W, prm, g, nbr)  # drho(x_n+1, v_n+1)
-                verlet_close(P, g, ctl, dt)  # rho_n+1 = rho_1/2 + dt/2 drho
+                prepare(P, W, prm, grid, nbr)
+                momentum(P, W, prm, grid, nbr)  # a(x_1/2, rho_1/2), u
+                kick_velocity_drift(P, grid, dt)  # v_n+1 = v + dt a, x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
+                continuity(P, W, prm, grid, nbr)  # drho(x_n+1, v_n+1)
+                verlet_close(P, grid, ctl, dt)  # rho_n+1 = rho_1/2 + dt/2 drho
             else:
                 kick(P, W, prm, half, half)  # predicted state, with its pressure
-                evaluate(P, W, prm, g, nbr)
+                evaluate(P, W, prm, grid, nbr)
                 kick(P, W, prm, half, half)  # corrected state
                 if shepard_due:
-                    shepard_reset(P, W, prm, g, nbr)
+                    shepard_reset(P, W, prm, grid, nbr)
             t += dt
             step += 1
             taken += 1
@@ -545,17 +545,17 @@ def make_integrator(passes, cache=True):
         return status
 
     @jit
-    def initialise(P, W, prm, g, report):
+    def initialise(P, W, prm, grid, report):
         """Sort a fresh or resumed state into cell order and give its fluid their pressure and
         sound speed; returns the first row outside the grid (or -1). report.capacity is set to
         the neighbour-list size the state needs."""
-        bad, most = sort_particles(P, W, g, P.v, P.rho)
+        bad, most = sort_particles(P, W, grid, P.v, P.rho)
         if bad >= 0:
             return bad
-        # the step's sort leaves xsph behind (the step computes it anew before it reads it), but a
-        # resumed state's first drift reads the xsph it was saved with: it follows its particles
+        # the step's sort leaves the drift velocity behind (the step computes it anew before it reads
+        # it), but a resumed state's first drift reads the one it was saved with: it follows its particles
         # here, or a particle that changed cells in the last half step drifts with another's
-        permute_rows(P.xsph, W.order)
+        permute_rows(P.drift, W.order)
         equation_of_state(P, W, prm)
         report[0].capacity = lists_for(W.nbr, most).shape[2]
         return -1

@@ -12,9 +12,9 @@ kernel, one thread per particle) can take the same functions.
 The functions a pass provides (`PassParts`), all compiled with `inline="always"`:
     select(i, S, prm)            -> bool: does particle i take part
     skip(i, S, prm, out)         what to write for a particle that does not
-    begin(i, S, prm)             -> (mine, acc): the particle's own values, and zeroed sums
-    pair(i, j, d, r2, S, prm, mine, acc) -> acc: add neighbour j (d = x_i - x_j, r2 = |d|^2)
-    end(i, mine, acc, S, prm, out)  write the result for particle i
+    begin(i, S, prm)             -> (mine, sums): the particle's own values, and zeroed sums
+    pair(i, j, d, r2, S, prm, mine, sums) -> sums: add neighbour j (d = x_i - x_j, r2 = |d|^2)
+    end(i, mine, sums, S, prm, out)  write the result for particle i
 and optionally a second, shorter sweep over the neighbours for which
     near(j, r2, S, prm)          -> bool
 holds, folded with `near_pair` (same signature as `pair`) after the first: the pairwise
@@ -28,11 +28,11 @@ adds the pair's share to both particles' sums. The blocks of cells of one colour
 particle's sums are added in an order fixed by the grid alone, so these results too are
 the same for any number of threads. Such a pass provides (`OnceParts`)
     zero(i, S, prm, out)         clear the sums of row i in `out` (every row is cleared)
-    begin(i, S, prm)             -> (mine, acc): fluid i's own values, and zeroed sums
-    terms(a, b, d, r2, S, prm, mine, acc) -> (acc, share): fluid a's sums with neighbour b
-                                 added, and b's share of the pair (used where b is fluid;
-                                 d = x_a - x_b)
-    add(out, i, sums)            add sums (an `acc`) to the sums of row i
+    begin(i, S, prm)             -> (mine, sums): fluid i's own values, and zeroed sums
+    terms(i, j, d, r2, S, prm, mine, sums) -> (sums, share): fluid i's sums with neighbour j
+                                 added, and j's share of the pair (used where j is fluid;
+                                 d = x_i - x_j)
+    add(out, i, sums)            add sums (as begin and terms give them) to the sums of row i
     finish(i, S, prm, out)       turn the sums of row i into the pass's result
 A fluid particle keeps its own values and sums in registers over its listed neighbours;
 a wall particle listed first hands each fluid neighbour that neighbour's share.
@@ -92,8 +92,8 @@ def _nothing_near(j, r2, S, prm):
 
 
 @nb.njit(inline="always", cache=True)
-def _unchanged(i, j, d, r2, S, prm, mine, acc):
-    return acc
+def _unchanged(i, j, d, r2, S, prm, mine, sums):
+    return sums
 
 
 @nb.njit(inline="always", cache=True)
@@ -105,10 +105,10 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
                 cache=True):
     """The CPU shell: (run, block) for one pass (see the module docstring).
 
-    run(S, prm, g, out, nbr) is the parallel loop over every particle, in blocks of BLOCK
+    run(S, prm, grid, out, nbr) is the parallel loop over every particle, in blocks of BLOCK
     rows; `nbr` is the (threads, LISTS, capacity) scratch buffer, capacity at least the
     neighbour candidates of any particle (sphnb.grid.make_neighbour_walk).
-    block(i0, i1, S, prm, g, out, lists) does the rows i0 to i1 - 1, a compiled function of
+    block(i0, i1, S, prm, grid, out, lists) does the rows i0 to i1 - 1, a compiled function of
     its own: numba's parallel analysis never sees the tuple arithmetic of the terms (it
     fails on it), and one call per block instead of one per particle saved 4 % of the
     splash's pair loop.
@@ -137,42 +137,42 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
 
     if direct:
         @jit
-        def block(i0, i1, S, prm, g, out, lists):
+        def block(i0, i1, S, prm, grid, out, lists):
             """The wanted neighbours, behind the distance test, as the cells are walked."""
             x = S.x
-            lengths = grid_lengths(g, dim)
+            lengths = grid_lengths(grid, dim)
             for i in range(i0, i1):
                 if select(i, S, prm):
                     xi = load(x, i, dim)
-                    mine, acc = begin(i, S, prm)
+                    mine, sums = begin(i, S, prm)
                     for k in range(RANGES):
-                        first, last = row_range(S.cell[i], k, g, S.cell_start)
+                        first, last = row_range(S.cell[i], k, grid, S.cell_start)
                         for j in range(first, last):
                             if wants(j, S):
                                 d = wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic)
                                 r2 = norm2(d)
                                 if r2 < prm.support2 and r2 > 0.0:
-                                    acc = pair(i, j, d, r2, S, prm, mine, acc)
-                    end(i, mine, acc, S, prm, out)
+                                    sums = pair(i, j, d, r2, S, prm, mine, sums)
+                    end(i, mine, sums, S, prm, out)
                 else:
                     skip(i, S, prm, out)
     else:
         @jit
-        def block(i0, i1, S, prm, g, out, lists):
+        def block(i0, i1, S, prm, grid, out, lists):
             """The neighbours listed without a branch, then the pair terms over the list."""
             x = S.x
-            lengths = grid_lengths(g, dim)
+            lengths = grid_lengths(grid, dim)
             lst = lists[0]
             short = lists[1]
             for i in range(i0, i1):
                 if select(i, S, prm):
                     xi = load(x, i, dim)
-                    mine, acc = begin(i, S, prm)
-                    count = walk(xi, S.cell[i], x, S.cell_start, g, prm.support2, lst)
+                    mine, sums = begin(i, S, prm)
+                    count = walk(xi, S.cell[i], x, S.cell_start, grid, prm.support2, lst)
                     for k in range(count):
                         j = lst[k]
                         d = wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic)
-                        acc = pair(i, j, d, norm2(d), S, prm, mine, acc)
+                        sums = pair(i, j, d, norm2(d), S, prm, mine, sums)
                     if second_sweep:
                         n_short = 0
                         for k in range(count):  # the short list, without a branch
@@ -183,17 +183,17 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
                         for k in range(n_short):
                             j = short[k]
                             d = wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic)
-                            acc = near_pair(i, j, d, norm2(d), S, prm, mine, acc)
-                    end(i, mine, acc, S, prm, out)
+                            sums = near_pair(i, j, d, norm2(d), S, prm, mine, sums)
+                    end(i, mine, sums, S, prm, out)
                 else:
                     skip(i, S, prm, out)
 
     @parallel_jit(cache)
-    def run(S, prm, g, out, nbr):
+    def run(S, prm, grid, out, nbr):
         n = S.x.shape[0]
         for b in nb.prange((n + BLOCK - 1) // BLOCK):
             i0 = np.int64(b) * BLOCK  # prange indices are unsigned: keep integer arithmetic signed
-            block(i0, min(n, i0 + BLOCK), S, prm, g, out, nbr[nb.get_thread_id()])
+            block(i0, min(n, i0 + BLOCK), S, prm, grid, out, nbr[nb.get_thread_id()])
 
     return run, block
 
@@ -201,69 +201,69 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
 def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
     """The each-pair-once CPU shell: (run, block) for one pass (see the module docstring).
 
-    run(S, prm, g, out, nbr, sched) clears every row's sums, then visits the blocks of
+    run(S, prm, grid, out, nbr, sched) clears every row's sums, then visits the blocks of
     `sched` = (blocks, colour_start, owner) colour by colour (sphnb.grid.block_schedule;
     `owner` is an int64 scratch array of one entry per block), and finishes every row.
     Within a colour each of the nbr.shape[0] workers takes a run of consecutive blocks
     holding about its share of the particles, counted afresh at every call. Which thread
     runs a block does not change what it computes.
-    block(b, S, prm, g, out, lst, blocks) visits the pairs found from the particles of block b."""
+    block(b, S, prm, grid, out, lst, blocks) visits the pairs found from the particles of block b."""
     periodic = tuple(bool(p) for p in periodic)
     forward_walk = make_neighbour_walk(dim, periodic).forward_walk
     jit = nb.njit(cache=cache, fastmath=FASTMATH, error_model="numpy")
 
     @jit
-    def block(b, S, prm, g, out, lst, blocks):
+    def block(b, S, prm, grid, out, lst, blocks):
         x = S.x
         kind = S.kind
         cell_start = S.cell_start
-        lengths = grid_lengths(g, dim)
+        lengths = grid_lengths(grid, dim)
         for cz in range(blocks[b, 4], blocks[b, 5]):
             for cy in range(blocks[b, 2], blocks[b, 3]):
-                row = (cz * g.ny + cy) * g.nx
+                row = (cz * grid.ny + cy) * grid.nx
                 for i in range(cell_start[row + blocks[b, 0]], cell_start[row + blocks[b, 1]]):
                     xi = load(x, i, dim)
-                    count = forward_walk(i, xi, S.cell[i], x, cell_start, g, prm.support2, lst)
+                    count = forward_walk(i, xi, S.cell[i], x, cell_start, grid, prm.support2, lst)
                     if kind[i] == FLUID:
-                        mine, acc = begin(i, S, prm)
+                        mine, sums = begin(i, S, prm)
                         for k in range(count):
                             j = lst[k]
                             d = wrap_separation(sub(xi, load(x, j, dim)), lengths, periodic)
-                            acc, share = terms(i, j, d, norm2(d), S, prm, mine, acc)
+                            sums, share = terms(i, j, d, norm2(d), S, prm, mine, sums)
                             if kind[j] == FLUID:
                                 add(out, j, share)
-                        add(out, i, acc)
+                        add(out, i, sums)
                     else:  # a wall particle: its fluid neighbours' shares, seen from them
                         for k in range(count):
                             j = lst[k]
                             if kind[j] == FLUID:
                                 d = wrap_separation(sub(load(x, j, dim), xi), lengths, periodic)
-                                mine, acc = begin(j, S, prm)
-                                acc, share = terms(j, i, d, norm2(d), S, prm, mine, acc)
-                                add(out, j, acc)
+                                mine, sums = begin(j, S, prm)
+                                sums, share = terms(j, i, d, norm2(d), S, prm, mine, sums)
+                                add(out, j, sums)
 
     @jit
-    def particles_in(b, g, cell_start, blocks):
+    def particles_in(b, grid, cell_start, blocks):
         n = 0
         for cz in range(blocks[b, 4], blocks[b, 5]):
             for cy in range(blocks[b, 2], blocks[b, 3]):
-                row = (cz * g.ny + cy) * g.nx
+                row = (cz * grid.ny + cy) * grid.nx
                 n += cell_start[row + blocks[b, 1]] - cell_start[row + blocks[b, 0]]
         return n
 
     @jit
-    def share_out(b0, b1, g, cell_start, blocks, owner, workers):
+    def share_out(b0, b1, grid, cell_start, blocks, owner, workers):
         """owner[b] = the worker of block b: runs of consecutive blocks, about equal in particles
         (owner first holds the particles before each block)."""
         total = 0
         for b in range(b0, b1):
             owner[b] = total
-            total += particles_in(b, g, cell_start, blocks)
+            total += particles_in(b, grid, cell_start, blocks)
         for b in range(b0, b1):
             owner[b] = min(workers - 1, (owner[b] * workers) // max(total, 1))
 
     @parallel_jit(cache)
-    def run(S, prm, g, out, nbr, sched):
+    def run(S, prm, grid, out, nbr, sched):
         blocks = sched[0]
         colour_start = sched[1]
         owner = sched[2]
@@ -274,12 +274,12 @@ def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
         for c in range(colour_start.shape[0] - 1):
             b0 = colour_start[c]
             b1 = colour_start[c + 1]
-            share_out(b0, b1, g, S.cell_start, blocks, owner, workers)
+            share_out(b0, b1, grid, S.cell_start, blocks, owner, workers)
             for t in nb.prange(workers):
                 lst = nbr[nb.get_thread_id(), 0]
                 for b in range(b0, b1):
                     if owner[b] == t:
-                        block(b, S, prm, g, out, lst, blocks)
+                        block(b, S, prm, grid, out, lst, blocks)
         for i in nb.prange(n):
             finish(i, S, prm, out)
 

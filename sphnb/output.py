@@ -124,7 +124,7 @@ def _one_line(text) -> str:
     return " ".join(str(text).split())
 
 
-def _fail(cls, path, message):
+def _error(cls, path, message):
     """Build an exception of class ``cls`` whose one-line message starts with ``path``."""
     return cls(f"{path}: {_one_line(message)}")
 
@@ -145,12 +145,12 @@ def _normalise_attr(key, value, path, *, allow_arrays=True):
     if allow_arrays and isinstance(value, (list, tuple, np.ndarray)):
         arr = np.asarray(value)
         if arr.ndim != 1 or arr.dtype.kind not in "biuf" or arr.size > _MAX_ATTR_ARRAY_SIZE:
-            raise _fail(OutputError, path,
+            raise _error(OutputError, path,
                         f"attribute {key!r} must be a small 1-D numeric array, "
                         f"got shape {arr.shape} dtype {arr.dtype}")
         return _native(arr)
     kinds = "str, int, float, bool or a small 1-D array" if allow_arrays else "a scalar"
-    raise _fail(OutputError, path,
+    raise _error(OutputError, path,
                 f"attribute {key!r} has unsupported type {type(value).__name__} (expected {kinds})")
 
 
@@ -159,9 +159,9 @@ def _normalise_attrs(attrs, path, reserved, *, allow_arrays=True):
     result = {}
     for key, value in (attrs or {}).items():
         if not isinstance(key, str) or not key:
-            raise _fail(OutputError, path, f"attribute name {key!r} is not a non-empty str")
+            raise _error(OutputError, path, f"attribute name {key!r} is not a non-empty str")
         if key in reserved:
-            raise _fail(OutputError, path, f"attribute name {key!r} is reserved")
+            raise _error(OutputError, path, f"attribute name {key!r} is reserved")
         result[key] = _normalise_attr(key, value, path, allow_arrays=allow_arrays)
     return result
 
@@ -276,14 +276,14 @@ def _frame_names(frames: h5py.Group) -> list[str]:
 def _check_run_format(f: h5py.File, path) -> None:
     fmt = _from_attr(f.attrs.get("format"))
     if fmt != RUN_FORMAT:
-        raise _fail(OutputError, path, f"not a sphnb run file (format {fmt!r})")
+        raise _error(OutputError, path, f"not a sphnb run file (format {fmt!r})")
     version = _from_attr(f.attrs.get("format_version"))
     if not isinstance(version, int) or not 1 <= version <= RUN_FORMAT_VERSION:
-        raise _fail(OutputError, path,
+        raise _error(OutputError, path,
                     f"unsupported run file format_version {version!r} "
                     f"(this sphnb reads up to {RUN_FORMAT_VERSION})")
     if not isinstance(f.get("frames"), h5py.Group):
-        raise _fail(OutputError, path, "run file has no /frames group")
+        raise _error(OutputError, path, "run file has no /frames group")
 
 
 class RunFile:
@@ -311,16 +311,16 @@ class RunFile:
         """
         path = Path(path)
         if dim not in (2, 3):
-            raise _fail(OutputError, path, f"cannot create run file: dim must be 2 or 3, got {dim!r}")
+            raise _error(OutputError, path, f"cannot create run file: dim must be 2 or 3, got {dim!r}")
         if not isinstance(case_toml, str):
-            raise _fail(OutputError, path, "cannot create run file: case_toml must be a str")
+            raise _error(OutputError, path, "cannot create run file: case_toml must be a str")
         root_attrs = _normalise_attrs(attrs, path, _RUN_RESERVED_ATTRS)
         if root_attrs.setdefault("dimension", dim) != dim:
-            raise _fail(OutputError, path,
+            raise _error(OutputError, path,
                         f"cannot create run file: attrs['dimension']={root_attrs['dimension']!r} "
                         f"contradicts dim={dim}")
         if not path.parent.is_dir():
-            raise _fail(OutputError, path,
+            raise _error(OutputError, path,
                         f"cannot create run file: directory {path.parent} does not exist")
         tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
         try:
@@ -334,7 +334,7 @@ class RunFile:
             os.replace(tmp, path)
         except Exception as exc:
             _remove_quietly(tmp)
-            raise _fail(OutputError, path, f"cannot create run file: {exc}") from exc
+            raise _error(OutputError, path, f"cannot create run file: {exc}") from exc
         run = cls(path, dim, [])
         run._write_index()
         return run
@@ -348,7 +348,7 @@ class RunFile:
         """
         path = Path(path)
         if not path.is_file():
-            raise _fail(OutputError, path, "cannot append: no such run file")
+            raise _error(OutputError, path, "cannot append: no such run file")
         run = cls(path, 2, [])
         with run._write_session("cannot append") as h5file:
             try:
@@ -373,7 +373,7 @@ class RunFile:
             except OutputError:
                 raise
             except Exception as exc:
-                raise _fail(OutputError, path, f"cannot append: {exc}") from exc
+                raise _error(OutputError, path, f"cannot append: {exc}") from exc
         run._dim = int(dim)
         run._frames = infos
         run._write_index()
@@ -413,7 +413,7 @@ class RunFile:
                 os.close(guard)
             what = ("locked by another process writing it" if _is_lock_conflict(exc)
                     else "not a readable HDF5 file")
-            raise _fail(OutputError, self._path, f"{action}: {what}: {exc}") from exc
+            raise _error(OutputError, self._path, f"{action}: {what}: {exc}") from exc
         return h5file, guard
 
     @contextlib.contextmanager
@@ -430,7 +430,7 @@ class RunFile:
             try:
                 h5file.close()
             except Exception as exc:
-                raise _fail(OutputError, self._path, f"{action}: {exc}") from exc
+                raise _error(OutputError, self._path, f"{action}: {exc}") from exc
         finally:
             if guard is not None:
                 os.close(guard)
@@ -473,11 +473,11 @@ class RunFile:
             t = float(t)
             step = int(step)
         except (TypeError, ValueError) as exc:
-            raise _fail(OutputError, self._path, f"cannot write frame: bad t or step: {exc}") from exc
+            raise _error(OutputError, self._path, f"cannot write frame: bad t or step: {exc}") from exc
         if not math.isfinite(t):
-            raise _fail(OutputError, self._path, f"cannot write frame: t={t} is not finite")
+            raise _error(OutputError, self._path, f"cannot write frame: t={t} is not finite")
         if self._frames and t < self._frames[-1].t - TIME_TOLERANCE:
-            raise _fail(OutputError, self._path,
+            raise _error(OutputError, self._path,
                         f"cannot write frame: t={t!r} is earlier than the last frame "
                         f"(t={self._frames[-1].t!r})")
         data = self._checked_frame_arrays(arrays)
@@ -503,7 +503,7 @@ class RunFile:
                 with contextlib.suppress(Exception):
                     if frames_group is not None and name in frames_group:
                         del frames_group[name]
-                raise _fail(OutputError, self._path, f"cannot write frame {name}: {exc}") from exc
+                raise _error(OutputError, self._path, f"cannot write frame {name}: {exc}") from exc
         fields = {key: (arr.dtype, arr.shape) for key, arr in data.items()}
         self._frames.append(_FrameInfo(name, t, step, fields))
         self._write_index()
@@ -513,17 +513,17 @@ class RunFile:
         """Validate names, dtypes and shapes of a frame's arrays; returns stored-dtype arrays."""
         unknown = sorted(set(arrays) - set(FRAME_FIELDS))
         if unknown:
-            raise _fail(OutputError, self._path,
+            raise _error(OutputError, self._path,
                         f"cannot write frame: unknown arrays {unknown} "
                         f"(allowed: {', '.join(FRAME_FIELDS)})")
         if "x" not in arrays:
-            raise _fail(OutputError, self._path, "cannot write frame: positions 'x' are required")
+            raise _error(OutputError, self._path, "cannot write frame: positions 'x' are required")
         data = {}
         for key, value in arrays.items():
             arr = np.asarray(value)
             target = FRAME_FIELDS[key]
             if arr.dtype.kind not in "biuf" or not np.can_cast(arr.dtype, target, "same_kind"):
-                raise _fail(OutputError, self._path,
+                raise _error(OutputError, self._path,
                             f"cannot write frame: array {key!r} of dtype {arr.dtype} "
                             f"cannot be stored as {target}")
             data[key] = np.asarray(arr, dtype=target, order="C")
@@ -531,12 +531,12 @@ class RunFile:
         for key, arr in data.items():
             expected = (n, self._dim) if key in _VECTOR_FIELDS else (n,)
             if arr.shape != expected:
-                raise _fail(OutputError, self._path,
+                raise _error(OutputError, self._path,
                             f"cannot write frame: array {key!r} has shape {arr.shape}, "
                             f"expected {expected}")
         ids = data.get("id")
         if ids is not None and np.any(ids[1:] <= ids[:-1]):
-            raise _fail(OutputError, self._path,
+            raise _error(OutputError, self._path,
                         "cannot write frame: rows must be in strictly increasing 'id' order")
         return data
 
@@ -557,7 +557,7 @@ class RunFile:
 
     def _require_open(self) -> None:
         if self._closed:
-            raise _fail(OutputError, self._path, "run file is closed")
+            raise _error(OutputError, self._path, "run file is closed")
 
     def __enter__(self) -> "RunFile":
         return self
@@ -582,21 +582,21 @@ def _open_run(path):
     """
     path = Path(path)
     if not path.is_file():
-        raise _fail(OutputError, path, "no such run file")
+        raise _error(OutputError, path, "no such run file")
     try:
         h5file = open_readonly(path)
     except OSError as exc:
         if _is_lock_conflict(exc):
-            raise _fail(OutputError, path,
+            raise _error(OutputError, path,
                         f"cannot read run file: another process has kept it locked for writing "
                         f"for more than {READ_LOCK_WAIT:g} s: {exc}") from exc
-        raise _fail(OutputError, path, f"not a readable HDF5 file: {exc}") from exc
+        raise _error(OutputError, path, f"not a readable HDF5 file: {exc}") from exc
     with h5file:
         _check_run_format(h5file, path)
         try:
             yield h5file
         except (OSError, KeyError, RuntimeError) as exc:
-            raise _fail(OutputError, path, f"cannot read run file: {exc}") from exc
+            raise _error(OutputError, path, f"cannot read run file: {exc}") from exc
 
 
 def list_frames(path) -> list[tuple[str, float, int]]:
@@ -619,12 +619,12 @@ def read_frame(path, name_or_index) -> dict:
             try:
                 name = names[int(name_or_index)]
             except IndexError:
-                raise _fail(OutputError, path,
+                raise _error(OutputError, path,
                             f"no frame with index {name_or_index} ({len(names)} frames)") from None
         else:
             name = str(name_or_index)
             if name not in names:
-                raise _fail(OutputError, path, f"no frame named {name!r}")
+                raise _error(OutputError, path, f"no frame named {name!r}")
         group = frames_group[name]
         result = {key: np.asarray(obj[()]) for key, obj in group.items()
                   if isinstance(obj, h5py.Dataset)}
@@ -724,7 +724,7 @@ def _write_xdmf_file(xdmf_path: Path, h5_path: Path, frames: list[_FrameInfo]) -
         os.replace(tmp, xdmf_path)
     except OSError as exc:
         _remove_quietly(tmp)
-        raise _fail(OutputError, xdmf_path, f"cannot write XDMF index: {exc}") from exc
+        raise _error(OutputError, xdmf_path, f"cannot write XDMF index: {exc}") from exc
 
 
 def write_xdmf(h5_path, xdmf_path=None) -> Path:
@@ -778,10 +778,10 @@ def _checkpoint_arrays(arrays: dict, path: Path) -> dict:
     result = {}
     for name, value in arrays.items():
         if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
-            raise _fail(OutputError, path, f"cannot write checkpoint: bad array name {name!r}")
+            raise _error(OutputError, path, f"cannot write checkpoint: bad array name {name!r}")
         arr = np.asarray(value)
         if arr.dtype.kind not in "biufc":
-            raise _fail(OutputError, path,
+            raise _error(OutputError, path,
                         f"cannot write checkpoint: array {name!r} has unsupported dtype {arr.dtype}")
         result[name] = _native(arr)
     return result
@@ -828,7 +828,7 @@ def save_checkpoint(path, arrays: dict, attrs: dict) -> None:
     except BaseException as exc:
         _remove_quietly(tmp)
         if isinstance(exc, Exception):
-            raise _fail(OutputError, path, f"cannot write checkpoint: {exc}") from exc
+            raise _error(OutputError, path, f"cannot write checkpoint: {exc}") from exc
         raise
 
 
@@ -840,27 +840,27 @@ def load_checkpoint(path, required=()) -> tuple[dict, dict]:
     """
     path = Path(path)
     if not path.exists():
-        raise _fail(CheckpointError, path, "no such checkpoint file")
+        raise _error(CheckpointError, path, "no such checkpoint file")
     if not path.is_file():
-        raise _fail(CheckpointError, path, "checkpoint path is not a regular file")
+        raise _error(CheckpointError, path, "checkpoint path is not a regular file")
     try:
         h5file = h5py.File(path, "r")
     except OSError as exc:
-        raise _fail(CheckpointError, path,
+        raise _error(CheckpointError, path,
                     f"not a readable HDF5 file (truncated or corrupt): {exc}") from exc
     with h5file:
         try:
             fmt = _from_attr(h5file.attrs.get("format"))
             if fmt == RUN_FORMAT:
-                raise _fail(CheckpointError, path, "is a run file, not a checkpoint")
+                raise _error(CheckpointError, path, "is a run file, not a checkpoint")
             if fmt != CHECKPOINT_FORMAT:
-                raise _fail(CheckpointError, path,
+                raise _error(CheckpointError, path,
                             f"not a sphnb checkpoint (format {fmt!r}, expected {CHECKPOINT_FORMAT!r})")
             version = _from_attr(h5file.attrs.get("format_version"))
             if not isinstance(version, int) or isinstance(version, bool) or version < 1:
-                raise _fail(CheckpointError, path, f"unknown checkpoint format_version {version!r}")
+                raise _error(CheckpointError, path, f"unknown checkpoint format_version {version!r}")
             if version > CHECKPOINT_FORMAT_VERSION:
-                raise _fail(CheckpointError, path,
+                raise _error(CheckpointError, path,
                             f"checkpoint format_version {version} is newer than this sphnb "
                             f"supports ({CHECKPOINT_FORMAT_VERSION})")
             stored_digest = _from_attr(h5file.attrs.get("sha256"))
@@ -869,14 +869,14 @@ def load_checkpoint(path, required=()) -> tuple[dict, dict]:
             attrs = {key: _from_attr(value) for key, value in h5file.attrs.items()
                      if key not in _CHECKPOINT_RESERVED_ATTRS}
         except (OSError, KeyError, RuntimeError, ValueError, TypeError) as exc:
-            raise _fail(CheckpointError, path, f"cannot read checkpoint (corrupt?): {exc}") from exc
+            raise _error(CheckpointError, path, f"cannot read checkpoint (corrupt?): {exc}") from exc
     if not isinstance(stored_digest, str):
-        raise _fail(CheckpointError, path, "checkpoint has no sha256 checksum")
+        raise _error(CheckpointError, path, "checkpoint has no sha256 checksum")
     if _checkpoint_digest(arrays, attrs) != stored_digest:
-        raise _fail(CheckpointError, path, "checksum mismatch: the file is corrupt")
+        raise _error(CheckpointError, path, "checksum mismatch: the file is corrupt")
     missing = [name for name in required if name not in arrays and name not in attrs]
     if missing:
-        raise _fail(CheckpointError, path, f"checkpoint lacks required entries: {', '.join(missing)}")
+        raise _error(CheckpointError, path, f"checkpoint lacks required entries: {', '.join(missing)}")
     return arrays, attrs
 
 

@@ -12,7 +12,7 @@ Particle:
     grad_v          grad v_i (the reconstructed Riemann solver)
     full            i's support is full (div r_i, physics.correction)
     at_surface      i is at a free surface (div r_i, physics.shifting)
-    g, div_r        the colour gradient g_i and div r_i of the moments buffer
+    colour_grad     the colour gradient g_i, and div_r the div r_i, of the moments buffer
     normal          the outward unit normal -g_i / |g_i| (CSF: only where g_i is not small)
     material        i's Material (physics.eos: rho0, c0, gamma, B)
 Pair (of neighbour j):
@@ -23,7 +23,7 @@ Pair (of neighbour j):
     p_star, v_star  the pair state of the scheme (reconstructed where `full`)
     grad_c          the gradient of the pressure and continuity terms: B_ij grad_i W_ij
                     with the kernel correction, else grad
-    g, div_r        j's colour gradient and div r
+    colour_grad     j's colour gradient g_j, and div_r its div r_j
     normal          j's outward unit normal -g_j / |g_j| (where the pass accepts j)
 """
 from typing import NamedTuple
@@ -60,7 +60,7 @@ class Particle(NamedTuple):
     grad_v: tuple
     full: bool
     at_surface: bool
-    g: tuple
+    colour_grad: tuple
     normal: tuple
     div_r: float
     material: tuple
@@ -87,7 +87,7 @@ class Pair(NamedTuple):
     p_star: float
     v_star: tuple
     grad_c: tuple
-    g: tuple
+    colour_grad: tuple
     normal: tuple
     div_r: float
 
@@ -100,11 +100,11 @@ _PAIR_DEPENDS = {
     "grad": {"fw"}, "fw": {"r"}, "w": {"r"}, "vol": {"rho", "m"}, "rho_bar": {"rho"},
     # p* reconstructs where both supports are full; u*, and so v*, is the same either way
     "p_star": {"v_star", "full"}, "v_star": {"v_pair", "rho", "p", "c", "r", "rho_bar"},
-    "grad_c": {"grad"}, "v_pair": set(), "normal": {"g"},
+    "grad_c": {"grad"}, "v_pair": set(), "normal": {"colour_grad"},
 }
 _OWN_FOR_PAIR = {"v_pair": {"v"}, "rho_bar": {"rho"}, "v_star": {"v", "rho", "p", "c"}, "full": {"grad_v", "full"},
                  "grad_c": {"correction"}}
-_OWN_DEPENDS = {"vol": {"rho", "m"}, "inv_rho": {"rho"}, "normal": {"g"}}
+_OWN_DEPENDS = {"vol": {"rho", "m"}, "inv_rho": {"rho"}, "normal": {"colour_grad"}}
 
 
 def _closure(names, depends):
@@ -144,8 +144,8 @@ def particle_builder(dim, own, features, columns, given=frozenset()):
     RECONSTRUCT = features.scheme == Scheme.RIEMANN_RECONSTRUCTED
     L_GV, G_GV = L["grad_v"] and RECONSTRUCT, G["grad_v"]
     L_FULL, G_FULL = L["full"] and RECONSTRUCT, G["full"]
-    L_SURF, L_G, L_NORMAL, L_DIVR, L_MAT = L["at_surface"], L["g"], L["normal"], L["div_r"], L["material"]
-    G_SURF, G_G, G_NORMAL, G_DIVR, G_MAT = G["at_surface"], G["g"], G["normal"], G["div_r"], G["material"]
+    L_SURF, L_G, L_NORMAL, L_DIVR, L_MAT = L["at_surface"], L["colour_grad"], L["normal"], L["div_r"], L["material"]
+    G_SURF, G_G, G_NORMAL, G_DIVR, G_MAT = G["at_surface"], G["colour_grad"], G["normal"], G["div_r"], G["material"]
     B_COL, GV_COL, DIV_R = columns.correction, columns.velocity_gradient, columns.div_r
     FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
     material = material_lookup(features.materials)
@@ -159,7 +159,7 @@ def particle_builder(dim, own, features, columns, given=frozenset()):
         full = known.full if G_FULL else S.moments[i, DIV_R] >= FULL_DIV_R if L_FULL else False
         surface = known.at_surface if G_SURF else at_free_surface(S.moments[i, DIV_R], DIM) if L_SURF else False
         m = known.m if G_M else S.m[i] if L_M else 0.0
-        g = known.g if G_G else load(S.moments, i, DIM) if L_G else zeros(DIM)
+        g = known.colour_grad if G_G else load(S.moments, i, DIM) if L_G else zeros(DIM)
         normal = known.normal if G_NORMAL else scale(-1.0 / np.sqrt(norm2(g)), g) if L_NORMAL else zeros(DIM)
         return Particle(i, known.v if G_V else load(S.v, i, DIM) if L_V else zeros(DIM), rho,
                         known.inv_rho if G_INV else 1.0 / rho if L_INV else 0.0,
@@ -187,7 +187,7 @@ def zero_particle_maker(dim):
 def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=None):
     """(own, j, d, r2, kind, S, prm) -> (taken, Pair) with the fields in `needs` (others zero).
 
-    With `accepts(kind, g_j, prm)` the neighbour's colour gradient is loaded first and the
+    With `accepts(kind, colour_grad_j, prm)` the neighbour's colour gradient is loaded first and the
     rest only where it is taken (taken is False and the Pair zero elsewhere).
 
     With fast-math reassociation the order of the loads decides how LLVM groups the sums of a
@@ -200,7 +200,7 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
     N_R, N_V, N_VPAIR, N_RHO, N_P, N_C, N_M = (N[k] for k in ("r", "v", "v_pair", "rho", "p", "c", "m"))
     N_FW, N_GRAD, N_W, N_RHOBAR, N_VOL = (N[k] for k in ("fw", "grad", "w", "rho_bar", "vol"))
     N_STATE = N["v_star"]
-    N_G, N_NORMAL, N_DIVR = N["g"], N["normal"], N["div_r"]
+    N_G, N_NORMAL, N_DIVR = N["colour_grad"], N["normal"], N["div_r"]
     KERNEL_CORRECTION = bool(features.kernel_correction) and N["grad_c"]
     # the reconstructed solver changes p* only (u* is the same), so it runs only where p* is read
     RECONSTRUCT = SCHEME == Scheme.RIEMANN_RECONSTRUCTED and N["full"]

@@ -80,8 +80,9 @@ def moments_spec(dim, velocity_gradient, present=ALL_KINDS):
     """g_i, div r_i and B_i (and grad v_i for the reconstructed Riemann solver) into the moments
     buffer; a wall row gets g = 0, div r = 0, B = I [, grad v = 0]."""
     col = moment_columns(dim, velocity_gradient)
-    channels = [Channel("g", VECTOR), Channel("div_r"), Channel("correction", MATRIX)]
-    outputs = [Output("g", 0, col.gradient), Output("div_r", 0, col.div_r), Output("correction", 0, col.correction)]
+    channels = [Channel("colour_grad", VECTOR), Channel("div_r"), Channel("correction", MATRIX)]
+    outputs = [Output("colour_grad", 0, col.gradient), Output("div_r", 0, col.div_r),
+               Output("correction", 0, col.correction)]
     terms = [colour_gradient_term(), position_divergence_term(), kernel_correction_term(dim)]
     if velocity_gradient:
         channels.append(Channel("grad_v", MATRIX))

@@ -24,12 +24,12 @@ from .limits import (
 )
 from .monitors import EnergyMonitor, SimulationError, caught_signals, health_failure, particle_text
 from .options import FLUID, REMOVED, Outflow
-from .output import RunFile, list_frames, load_checkpoint, save_checkpoint
+from .output import CheckpointError, RunFile, list_frames, load_checkpoint, save_checkpoint
 from .params import make_params
 from .physics.eos import material_table, tait_pressure_of
 from .probes import frame_probe_values
 from .scene import build_scene, case_pair_strength
-from .state import CHECKPOINT_ARRAYS, CHECKPOINT_DEFAULTS, State, neighbour_capacity
+from .state import State, missing_checkpoint_arrays, neighbour_capacity
 
 CHECKPOINT_NAME = "checkpoint.h5"
 
@@ -96,7 +96,10 @@ class Simulation:
 
     @classmethod
     def from_checkpoint(cls, path):
-        arrays, attrs = load_checkpoint(path, required=[k for k in CHECKPOINT_ARRAYS if k not in CHECKPOINT_DEFAULTS])
+        arrays, attrs = load_checkpoint(path, required=("case_toml", "t", "step"))
+        missing = missing_checkpoint_arrays(arrays)
+        if missing:
+            raise CheckpointError(f"{path}: checkpoint lacks required entries: {', '.join(missing)}")
         case = parse_case(attrs["case_toml"], source=f"{path} (stored case)")
         state = State.from_arrays(arrays, attrs["t"], attrs["step"])
         sim = cls(case, state, Path(path).parent, resumed=True)
@@ -322,3 +325,35 @@ class Simulation:
 
     def _interrupt(self, name):
         self.interrupted = name
+
+
+@dataclass
+class TimedRun:
+    """What `timed_run` gives: the simulation, the run's own wall time, and "ok" or why it stopped."""
+
+    sim: "Simulation"
+    wall_s: float
+    status: str
+
+    @property
+    def ok(self):
+        return self.status == "ok"
+
+
+def timed_run(case, out_dir, warm_up=True):
+    """Run a case to its end in `out_dir` (overwriting), as the validation driver and the
+    benchmarks do: with `warm_up`, a run of no length first compiles (or loads) the case's code
+    in `out_dir`/warm-up, so the wall time is the run's alone. A run that stops (a health check,
+    the energy monitor, a file error) is a result, not a crash: its status says why."""
+    out_dir = Path(out_dir)
+    if warm_up:
+        Simulation.from_case(case, out_dir=out_dir / "warm-up").run(t_end=1e-9 * case.time.end, overwrite=True)
+    sim = Simulation.from_case(case, out_dir=out_dir)
+    t0 = time.perf_counter()
+    try:
+        sim.run(overwrite=True)
+        status = "ok"
+    except (SimulationError, ConfigurationError, OSError) as err:
+        status = f"stopped at t = {sim.state.t:.6g} s: {err}"
+    return TimedRun(sim, time.perf_counter() - t0, status)
+

@@ -27,13 +27,21 @@ class Particles(NamedTuple):
     pid: np.ndarray  # int64 permanent ids
     acc: np.ndarray  # (N, dim) dv/dt at the last evaluation
     drho: np.ndarray  # drho/dt at the last evaluation
-    xsph: np.ndarray  # (N, dim) position-correction velocity (XSPH, shifting) at the last evaluation
+    drift: np.ndarray  # (N, dim) position-correction velocity u (XSPH, shifting, declumping) at the last evaluation
 
 
 CHECKPOINT_ARRAYS = Particles._fields
 # what a checkpoint may lack, and the value its particles then take: material ids came with the
 # material table (the one fluid of earlier checkpoints is material 0)
 CHECKPOINT_DEFAULTS = {"material": np.int8(0)}
+# checkpointed arrays that earlier checkpoints hold under another name
+CHECKPOINT_RENAMED = {"xsph": "drift"}
+
+
+def missing_checkpoint_arrays(arrays):
+    """The checkpointed arrays that `arrays` (as a checkpoint stores them) lacks."""
+    have = {CHECKPOINT_RENAMED.get(k, k) for k in arrays}
+    return [k for k in CHECKPOINT_ARRAYS if k not in have and k not in CHECKPOINT_DEFAULTS]
 
 
 class MomentColumns(NamedTuple):
@@ -92,7 +100,7 @@ def moments_buffer_columns(dim, velocity_gradient):
 
 def bytes_per_particle(dim, features):
     """The bytes a particle's rows take in Particles and Work (what allocate_work makes): the
-    checkpointed arrays (x, v, acc, xsph: dim floats each; rho, m, drho, pid; kind, material), the
+    checkpointed arrays (x, v, acc, drift: dim floats each; rho, m, drho, pid; kind, material), the
     half-step state of the predictor-corrector, p, c, the sort's three index arrays and the
     moments buffer."""
     checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1 + 1
@@ -126,12 +134,13 @@ class State:
             pid=np.arange(n, dtype=np.int64),
             acc=np.zeros((n, dim)),
             drho=np.zeros(n),
-            xsph=np.zeros((n, dim)),
+            drift=np.zeros((n, dim)),
         ))
 
     @classmethod
     def from_arrays(cls, arrays, t, step):
         """A state from checkpointed arrays (CHECKPOINT_DEFAULTS fills what an earlier checkpoint lacks)."""
+        arrays = {CHECKPOINT_RENAMED.get(k, k): v for k, v in arrays.items()}
         n = len(arrays["x"])
         full = {k: arrays[k] if k in arrays else np.full(n, CHECKPOINT_DEFAULTS[k]) for k in CHECKPOINT_ARRAYS}
         return cls(Particles(**{k: np.ascontiguousarray(v) for k, v in full.items()}), t=float(t), step=int(step))
@@ -180,13 +189,13 @@ class State:
                 nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64))
 
     def checkpoint_arrays(self):
-        """The checkpointed arrays. The rows of xsph that belong to walls hold what the sort left
+        """The checkpointed arrays. The rows of drift that belong to walls hold what the sort left
         there (no pass writes them, the walls never drift): they are saved as zeros, so that a
         run and its resumed twin write the same checkpoint."""
         arrays = self.particles._asdict()
-        xsph = arrays["xsph"].copy()
-        xsph[self.particles.kind != FLUID] = 0.0
-        arrays["xsph"] = xsph
+        drift = arrays["drift"].copy()
+        drift[self.particles.kind != FLUID] = 0.0
+        arrays["drift"] = drift
         return arrays
 
     def in_id_order(self):

@@ -9,7 +9,6 @@ case. The references and what each metric means are in docs/validation.md.
 import importlib.resources
 import json
 import math
-import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -41,14 +40,14 @@ def shipped_case(relative):
         raise FileNotFoundError(f"{relative}: no such case shipped with sphnb (in {path.parent})")
     return Path(str(path))
 
-SCHEMES = {
+SCHEME_VARIANTS = {
     "riemann-reconstructed": ["physics.scheme=riemann-reconstructed"],  # the default
     "riemann-limited": ["physics.scheme=riemann-limited"],
     "riemann": ["physics.scheme=riemann"],
     "classic": ["physics.scheme=classic", "physics.alpha=0.1"],
 }
 # the default scheme alone, for the 3-D cases
-DEFAULT_SCHEME = {"riemann-reconstructed": SCHEMES["riemann-reconstructed"]}
+DEFAULT_SCHEME = {"riemann-reconstructed": SCHEME_VARIANTS["riemann-reconstructed"]}
 # the two surface-tension models, for the capillary cases
 SURFACE_TENSION_MODELS = {"pairwise": ["physics.surface_tension_model=pairwise"],
                           "csf": ["physics.surface_tension_model=csf"]}
@@ -415,7 +414,7 @@ class ValidationCase:
     primary: str  # the error metric plotted against wall time
     target: float  # the issue's target for the primary metric (same units)
     resolutions: list  # (label, nearest spacing dx, overrides)
-    schemes: dict = field(default_factory=lambda: dict(SCHEMES))
+    schemes: dict = field(default_factory=lambda: dict(SCHEME_VARIANTS))
     description: str = ""
     extra: tuple = ()  # further metrics shown in the table
 
@@ -428,12 +427,12 @@ def _res(spacings):
 CASES = {
     "hydrostatic": ValidationCase(
         "hydrostatic", "validation/hydrostatic.toml", hydrostatic_metrics, "pressure_error_mean", 0.005,
-        _res([0.04, 0.02, 0.01]), schemes={**SCHEMES, **FREE_SURFACE_VARIANTS},
+        _res([0.04, 0.02, 0.01]), schemes={**SCHEME_VARIANTS, **FREE_SURFACE_VARIANTS},
         description="interior |p - rho0 g (H-y)| / (rho0 g H), mean",
         extra=("pressure_noise", "pressure_error_mean_tait", "max_speed_end")),
     "dam_break": ValidationCase(
         "dam_break", "validation/dam_break.toml", dam_break_metrics, "front_rms_relative", 0.04,
-        _res([0.0125, 0.00625, 0.003125]), schemes={**SCHEMES, **FREE_SURFACE_VARIANTS},
+        _res([0.0125, 0.00625, 0.003125]), schemes={**SCHEME_VARIANTS, **FREE_SURFACE_VARIANTS},
         description="RMS of x/a against Martin & Moyce up to T = 3, / data range",
         extra=("front_best_delay_T", "front_rms_relative_delayed", "height_rms", "min_gap_over_dx")),
     "taylor_green": ValidationCase(
@@ -501,24 +500,16 @@ CASES = {
 
 def run_one(vcase, res, scheme, out_root, threads=None):
     """Run one (case, resolution, scheme); return its record with metrics and wall time."""
-    from .solver import Simulation
+    from .solver import timed_run
 
     label, dx, overrides = res
     case = load_case(shipped_case(vcase.config), overrides=list(overrides) + list(vcase.schemes[scheme]))
-    out = Path(out_root) / vcase.name / scheme.replace(" ", "_") / label
-    # compile (or load) this feature set first, so the wall time is the run's alone
-    warm = Simulation.from_case(case, out_dir=out / "warm-up")
-    warm.run(t_end=1e-9 * case.time.end, overwrite=True)
-    sim = Simulation.from_case(case, out_dir=out)
-    t0 = time.perf_counter()
-    record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx,
-              "n_particles": sim.state.n, "n_fluid": sim.scene.n_fluid}
-    try:
-        result = sim.run(overwrite=True)
-        record.update(wall_s=time.perf_counter() - t0, steps=result.step, status="ok")
-        record["metrics"] = vcase.metric(sim.run_path, case)
-    except Exception as err:  # an unstable variant is a result, not a crash of the driver
-        record.update(wall_s=time.perf_counter() - t0, steps=sim.state.step, status=f"failed: {err}", metrics={})
+    run = timed_run(case, Path(out_root) / vcase.name / scheme.replace(" ", "_") / label)
+    sim = run.sim
+    record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx, "n_particles": sim.state.n,
+              "n_fluid": sim.scene.n_fluid, "wall_s": run.wall_s, "steps": sim.state.step,
+              "status": "ok" if run.ok else f"failed: {run.status}"}  # an unstable variant is a result
+    record["metrics"] = vcase.metric(sim.run_path, case) if run.ok else {}
     record["error"] = record["metrics"].get(vcase.primary, math.nan)
     return record
 

@@ -38,7 +38,7 @@ def test_a_squeezed_pair_is_pushed_apart_and_nobody_else_moves(tmp_path):
     sim.initialise()  # sorts, evaluates the rates of this state
     s = sim.state
     row_i, row_j = (int(np.flatnonzero(s.pid == p)[0]) for p in (pid_i, pid_j))
-    u = s.xsph
+    u = s.drift
     assert np.dot(u[row_i], -e) > 0.0 and np.dot(u[row_j], e) > 0.0  # apart
     assert np.allclose(u[row_i], -u[row_j], rtol=1e-3, atol=0.0)
     assert abs(u[row_i][0] * e[1] - u[row_i][1] * e[0]) < 1e-12 * np.hypot(*u[row_i])  # along the pair

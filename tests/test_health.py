@@ -65,7 +65,7 @@ def test_a_particle_just_below_a_periodic_seam_stays_in_the_domain(tmp_path):
     s = sim.state
     s.x[0] = (-1e-17, -1e-17)
     s.v[0] = 0.0
-    s.xsph[0] = 0.0
+    s.drift[0] = 0.0
     s.acc[0] = 0.0
     sim.integrator.drift_half(s.particles, sim.grid_params, sim.ctl, 0.0)  # Verlet's drift
     length = sim.case.tank.width

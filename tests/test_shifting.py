@@ -62,7 +62,7 @@ def box(tmp_path, shifting, perturb=0.0):
 
 def test_shift_vanishes_on_a_perfect_lattice(tmp_path):
     s = box(tmp_path, 4.0).state
-    assert np.max(np.abs(s.xsph)) < 1e-12
+    assert np.max(np.abs(s.drift)) < 1e-12
 
 
 def test_pairing_weight():
@@ -120,7 +120,7 @@ def test_shifting_with_a_free_surface_moves_nobody_across_it(tmp_path):
     sim.initialise()
     s = sim.state
     fluid = s.kind == 0
-    u = s.xsph[fluid]
+    u = s.drift[fluid]
     cap = sim.prm.shift_cap
     top = s.x[fluid, 1] > 0.3 - 2 * sim.case.h  # every row the surface's kernel support reaches
     assert top.sum() >= 40 and np.max(np.abs(u[top, 1])) < 1e-4 * cap  # 5e-5 at the corners

@@ -53,11 +53,11 @@ def csf_curvature(num, den, den_tangential, dim):
 
 
 @inline
-def has_valid_normal(kind, g, prm):
+def has_valid_normal(kind, colour_grad, prm):
     """j is fluid and its colour gradient is long enough for a normal, |g_j| > 0.1 / h: the
     neighbours the curvature sums take."""
     g_min = CSF_NORMAL_THRESHOLD / prm.h
-    gj2 = norm2(g)
+    gj2 = norm2(colour_grad)
     return kind == FLUID and gj2 > g_min * g_min
 
 
@@ -80,9 +80,9 @@ def csf_term(dim):
     @inline
     def finish(own, prm, sums):
         num, den, den_t = sums
-        return scale(prm.csf_sigma * csf_curvature(num, den, den_t, float(DIM)) / own.rho, own.g)
+        return scale(prm.csf_sigma * csf_curvature(num, den, den_t, float(DIM)) / own.rho, own.colour_grad)
 
-    return Term("continuum surface force", FLUID_ONLY, own={"g", "normal"}, finish_own={"g", "rho"},
+    return Term("continuum surface force", FLUID_ONLY, own={"colour_grad", "normal"}, finish_own={"colour_grad", "rho"},
                 needs={"normal", "m", "rho", "fw"}, sums=("csf_num", "csf_den", "csf_den_t"), pair=pair,
                 reads=("csf_num", "csf_den", "csf_den_t"), writes=("accel",), finish=finish)
 

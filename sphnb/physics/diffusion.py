@@ -23,10 +23,10 @@ from .balance import gravity
 
 
 @jit
-def hydrostatic_density_difference(rho_bar, c_i, c_j, g, x_ij):
+def hydrostatic_density_difference(rho_bar, c_i, c_j, gravity_vector, x_ij):
     """rho^H_j - rho^H_i = rhobar g . x_ji / (c_i c_j) = -rhobar g . x_ij / (c_i c_j)
     (Fourtakas et al. 2019, linearised about the pair's own state)."""
-    return -rho_bar * dot(g, x_ij) / (c_i * c_j)
+    return -rho_bar * dot(gravity_vector, x_ij) / (c_i * c_j)
 
 
 @jit

@@ -26,7 +26,7 @@ def colour_gradient_term():
     def mirror(q, own, prm, g):
         return axpy(g, -(own.vol * q.fw), q.d)
 
-    return Term("colour gradient", FLUID_AND_WALLS, mirror_own={"vol"}, needs={"vol", "fw"}, sums=("g",), pair=pair,
+    return Term("colour gradient", FLUID_AND_WALLS, mirror_own={"vol"}, needs={"vol", "fw"}, sums=("colour_grad",), pair=pair,
                 mirror=mirror)
 
 

@@ -76,14 +76,14 @@ def riemann_reconstructed(u_l, u_r, p_l, p_r, du_lim, rho_bar, c_bar):
 
 
 @jit
-def hydrostatic_half_difference(rho_bar, g, x_ij):
+def hydrostatic_half_difference(rho_bar, gravity_vector, x_ij):
     """(1/2) rhobar g . x_ij: half the hydrostatic part of p_i - p_j.
 
     The u* of both solvers carries (p_L - p_R)/(2 rhobar cbar), a density diffusion; on
     the hydrostatic part it slowly decompresses a fluid at rest (a pool's surface rose
     1.5 cm/s). Passing p_i - this and p_j + this leaves (p_L + p_R)/2 unchanged and
     removes it (the hydrostatic correction of delta-SPH, Antuono et al. 2012)."""
-    return 0.5 * rho_bar * dot(g, x_ij)
+    return 0.5 * rho_bar * dot(gravity_vector, x_ij)
 
 
 @jit

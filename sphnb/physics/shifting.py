@@ -80,9 +80,9 @@ def shifting_term(dim):
     @inline
     def finish(own, prm, sums):
         u, s_t, near = sums
-        return add(u, shifting_velocity(own.at_surface, near > 0.0, own.g, s_t, prm.shift_strength, prm.shift_cap))
+        return add(u, shifting_velocity(own.at_surface, near > 0.0, own.colour_grad, s_t, prm.shift_strength, prm.shift_cap))
 
-    return Term("shifting", FLUID_AND_WALLS, mirror_own={"vol", "at_surface"}, finish_own={"at_surface", "g"},
+    return Term("shifting", FLUID_AND_WALLS, mirror_own={"vol", "at_surface"}, finish_own={"at_surface", "colour_grad"},
                 needs={"div_r", "vol", "w", "grad"},
                 sums=("shift_sum", "near_surface"), pair=pair, mirror=mirror,
                 reads=("drift", "shift_sum", "near_surface"), writes=("drift",), finish=finish)

@@ -68,11 +68,11 @@ def geometric_volume(m_j, rho_j, k_j, rho0):
 
 
 @jit
-def wall_pressure(sum_w, sum_pw, sum_rho_x_w, g, b):
+def wall_pressure(sum_w, sum_pw, sum_rho_x_w, gravity_vector, b):
     """p_w from the sums over the fluid neighbours (0 when there are none), clipped at -B/2."""
     if sum_w <= 0.0:
         return 0.0
-    p = (sum_pw + dot(g, sum_rho_x_w)) / sum_w
+    p = (sum_pw + dot(gravity_vector, sum_rho_x_w)) / sum_w
     return max(p, -0.5 * b)
 
 
