@@ -10,7 +10,7 @@ How a pass is put together, per particle i:
     sums = each channel's initial value (zero, or a term's `start`)
     for each neighbour j:  q = the pair quantities; each term in list order adds its
                            contribution to its channels, behind a test of j's kind where
-                           it couples fewer kinds than can occur; terms in the
+                           it couples fewer kinds than fluid and dummy walls; terms in the
                            along-gradient form add to one factor per channel, multiplied
                            by grad_i W_ij after the last of them
     then each term's finish in list order, and the outputs are stored
@@ -23,19 +23,18 @@ memory, its home: the output it ends in, or a column of a scratch array the call
 after the outputs (`OnceForm.scratch_columns`), so that the shares of a particle's other
 pairs can be added to it.
 
-The tuples of sums and factors are rebuilt with static slices (`sums[:K] + (v,) + sums[K1:]`
-with K a closure constant), which compile to register moves; every function here is
-inlined into the shell's loop.
+Each composed function is written out as Python source, one statement per term step with
+a local variable per channel, and compiled inlined into the shell's loop: a fold of small
+closures gave the same code but took numba half as long again to compile.
 """
 from typing import NamedTuple
 
 from .jit import inline
 from .loops import OnceParts, PassParts
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL
-from .physics.correction import zero_matrix
-from .quantities import pair_builder, particle_builder, resolve, zero_particle_maker
+from .physics.correction import load_matrix, zero_matrix
+from .quantities import pair_builder, particle_builder, resolve
 from .state import moment_columns
-from .physics.correction import load_matrix
 from .terms import FINISH_ZERO, FLAG, LEAVE, MATRIX, SCALAR, VECTOR, Output, finish_needs_of, needs_of
 from .vec import axpy, zeros
 
@@ -45,124 +44,55 @@ class OnceForm(NamedTuple):
     scratch_columns: int  # columns of the scratch array after the outputs (0: none)
 
 
-# ------------------------------------------------------------------ tuples of channels
+def _width(shape, dim):
+    return dim if shape == VECTOR else dim * dim if shape == MATRIX else 1
 
 
-def _zero_maker(shape, dim):
-    DIM = dim
-    if shape in (SCALAR, FLAG):
-        @inline
-        def zero():
-            return 0.0
-    elif shape == VECTOR:
-        @inline
-        def zero():
-            return zeros(DIM)
-    else:
-        @inline
-        def zero():
-            return zero_matrix(DIM)
-    return zero
+class _Code:
+    """The Python source of one composed function, and the objects it names."""
 
+    def __init__(self, name, signature, names):
+        self.name = name
+        self.lines = [f"def {name}({signature}):"]
+        self.names = dict(names)
 
-def _tuple_maker(makers):
-    """() -> (makers[0](), makers[1](), ...)."""
-    if not makers:
-        @inline
-        def empty():
-            return ()
-        return empty
-    head, rest = makers[0], _tuple_maker(makers[1:])
+    def ref(self, obj, hint):
+        """A name for `obj` in the function's globals."""
+        for key, value in self.names.items():
+            if value is obj:
+                return key
+        key = f"{hint}_{len(self.names)}"
+        self.names[key] = obj
+        return key
 
-    @inline
-    def make():
-        return (head(),) + rest()
-    return make
+    def add(self, line, depth=1):
+        self.lines.append("    " * depth + line)
 
-
-def _getter(idx):
-    """sums -> sums[idx[0]] for one index, else the tuple of sums[k] for k in idx."""
-    if len(idx) == 1:
-        K = idx[0]
-
-        @inline
-        def get(sums):
-            return sums[K]
-        return get
-    K, rest = idx[0], _getter(idx[1:])
-    if len(idx) == 2:
-        @inline
-        def get_pair(sums):
-            return (sums[K], rest(sums))
-        return get_pair
-
-    @inline
-    def get_many(sums):
-        return (sums[K],) + rest(sums)
-    return get_many
-
-
-def _setter(k):
-    K, K1 = k, k + 1
-
-    @inline
-    def put(sums, value):
-        return sums[:K] + (value,) + sums[K1:]
-    return put
-
-
-def _putter(idx):
-    """(sums, values) -> sums with sums[idx[n]] = values[n] (values a single value for one index)."""
-    first = _setter(idx[0])
-    if len(idx) == 1:
-        return first
-    rest = _putter(idx[1:])
-    if len(idx) == 2:
-        @inline
-        def put_pair(sums, values):
-            return rest(first(sums, values[0]), values[1])
-        return put_pair
-
-    @inline
-    def put_many(sums, values):
-        return rest(first(sums, values[0]), values[1:])
-    return put_many
-
-
-def _chain(steps):
-    """Compose steps (q, own, prm, state) -> state in order."""
-    if not steps:
-        @inline
-        def same(q, own, prm, state):
-            return state
-        return same
-    head, rest = steps[0], _chain(steps[1:])
-
-    @inline
-    def step(q, own, prm, state):
-        return rest(q, own, prm, head(q, own, prm, state))
-    return step
+    def compile(self):
+        namespace = dict(self.names)
+        exec(compile("\n".join(self.lines) + "\n", f"<sphnb.compose {self.name}>", "exec"), namespace)
+        return inline(namespace[self.name])
 
 
 def _kind_test(couples):
-    """(kind) -> bool for the kinds a term couples, or None for a term of fluid and dummy walls
-    (repulsive walls are handled apart)."""
+    """The test of j's kind a term needs ("" for one of fluid and dummy walls; repulsive walls
+    are handled apart)."""
     if FLUID in couples and DUMMY_WALL in couples:
-        return None
+        return ""
     if tuple(couples) == (FLUID,):
-        @inline
-        def is_fluid(kind):
-            return kind == FLUID
-        return is_fluid
+        return "q.kind == FLUID_KIND"
     if tuple(couples) == (DUMMY_WALL,):
-        @inline
-        def is_dummy(kind):
-            return kind == DUMMY_WALL
-        return is_dummy
+        return "q.kind == DUMMY_KIND"
     raise ValueError(f"no kind test for {couples}")
 
 
-# ------------------------------------------------------------------ a pass
+def _values(names):
+    """Source of a term's channel values: one name, or a tuple of them."""
+    return names[0] if len(names) == 1 else "(" + ", ".join(names) + ")"
+
+
+def _targets(names):
+    return names[0] if len(names) == 1 else ", ".join(names)
 
 
 class _Layout:
@@ -189,239 +119,125 @@ class _Layout:
         own = needs_of(spec.terms, mirror=once)[0] | (finish_needs_of(spec.terms) if once else frozenset())
         own_fields, pair_fields = resolve(own, needs_of(main)[1])
         all_fields = own_fields | resolve(finish_needs_of(spec.terms), ())[0]
-        zero_particle = zero_particle_maker(dim)
-        begin = particle_builder(dim, own_fields, features, columns)
-        complete = particle_builder(dim, all_fields, features, columns, given=own_fields)
-        every = particle_builder(dim, all_fields, features, columns)
-
-        @inline
-        def make_own(i, S, prm):
-            return begin(i, S, prm, zero_particle())
-
-        @inline
-        def make_end(i, S, prm, own):
-            return complete(i, S, prm, own)
-
-        @inline
-        def make_all(i, S, prm):
-            return every(i, S, prm, zero_particle())
-
-        self.make_own, self.make_end, self.make_all = make_own, make_end, make_all
-        self.make_pair = pair_builder(dim, pair_fields, features, columns, pressure_last=once, accepts=spec.accepts)
-        self.make_wall_pair = pair_builder(dim, resolve((), needs_of(walls)[1])[1], features, columns)
+        make_own = particle_builder(dim, own_fields, features, columns)
+        make_end = particle_builder(dim, all_fields, features, columns, given=own_fields)
+        make_all = particle_builder(dim, all_fields, features, columns)
+        self.finish_loads = all_fields != own_fields  # the gather form's end loads more of i
         self.repulsive = REPULSIVE_WALL in spec.present
-        self.zeros = _tuple_maker([_zero_maker(c.shape, dim) for c in spec.channels])
-        self.no_factors = _tuple_maker([_zero_maker(SCALAR, dim) for _ in self.factor])
+        self.filtered = spec.accepts is not None
+        self.names = {
+            "make_own": make_own, "make_end": make_end, "make_all": make_all,
+            "make_pair": pair_builder(dim, pair_fields, features, columns, pressure_last=once, accepts=spec.accepts),
+            "make_wall_pair": pair_builder(dim, resolve((), needs_of(walls)[1])[1], features, columns),
+            "axpy": axpy, "zeros": zeros, "zero_matrix": zero_matrix, "load_matrix": load_matrix,
+            "FLUID_KIND": FLUID, "DUMMY_KIND": DUMMY_WALL, "REPULSIVE_KIND": REPULSIVE_WALL, "DIM": dim,
+        }
+        self.main, self.walls = main, walls
 
-    def steps(self, terms, mirror):
-        """The fold of `terms` over the state (sums, factors) or, with `mirror`, over
-        (sums, share, factors, share factors)."""
-        out = []
-        for k, t in enumerate(terms):
+    # -------------------------------------------------------------- pieces of source
+
+    def channel(self, name):
+        return f"c{self.index[name]}"
+
+    def zero_of(self, name):
+        shape = self.shape[name]
+        return "0.0" if shape in (SCALAR, FLAG) else "zeros(DIM)" if shape == VECTOR else "zero_matrix(DIM)"
+
+    def all_channels(self, prefix="c"):
+        return ", ".join(f"{prefix}{k}" for k in range(len(self.spec.channels))) + ("," if len(self.spec.channels) == 1
+                                                                                     else "")
+
+    def unpack(self, code, tuple_name, prefix="c", depth=1):
+        for k in range(len(self.spec.channels)):
+            code.add(f"{prefix}{k} = {tuple_name}[{k}]", depth)
+
+    def zero_all(self, code, prefix="c", depth=1):
+        for c in self.spec.channels:
+            code.add(f"{prefix}{self.index[c.name]} = {self.zero_of(c.name)}", depth)
+
+    def steps(self, code, terms, mirror, q="q", depth=1):
+        """One statement per term contribution, in list order."""
+        for t in terms:
             if t.pair is None:
                 continue
             if mirror and t.mirror is None and FLUID in t.couples:
                 raise ValueError(f"{self.spec.name}: term {t.name!r} has no mirrored share for the each-pair-once form")
-            step = self._term_step(t, mirror)
-            test = _kind_test(t.couples) if t.couples != (REPULSIVE_WALL,) else None
-            if test is not None:
-                step = _guarded(step, test)
+            inner = depth
+            test = _kind_test(t.couples) if t.couples != (REPULSIVE_WALL,) else ""
+            if test:
+                code.add(f"if {test.replace('q.', q + '.')}:", inner)
+                inner += 1
             if t.within is not None and mirror:
-                step = _in_range(step, t.within)
-            out.append(step)
+                code.add(f"if {code.ref(t.within, 'within')}({q}.r2, prm):", inner)
+                inner += 1
+            pair = code.ref(t.pair, "pair")
+            if t.along_gradient:
+                f = self.factor[t.sums[0]]
+                code.add(f"f{f} = f{f} + {pair}({q}, own, prm)", inner)
+                if mirror:
+                    code.add(f"g{f} = g{f} + {code.ref(t.mirror, 'mirror')}({q}, own, prm)", inner)
+            else:
+                own_c = [self.channel(c) for c in t.sums]
+                code.add(f"{_targets(own_c)} = {pair}({q}, own, prm, {_values(own_c)})", inner)
+                if mirror and t.mirror is not None:
+                    share_c = ["s" + c[1:] for c in own_c]
+                    code.add(f"{_targets(share_c)} = {code.ref(t.mirror, 'mirror')}({q}, own, prm, {_values(share_c)})",
+                             inner)
             if t.along_gradient and self.spec.terms.index(t) == self.last_along[t.sums[0]]:
-                out.append(self._flush(t.sums[0], mirror))
-        return _chain(out)
+                c, f = self.channel(t.sums[0]), self.factor[t.sums[0]]
+                code.add(f"{c} = axpy({c}, f{f}, {q}.grad)", depth)
+                if mirror:
+                    code.add(f"s{c[1:]} = axpy(s{c[1:]}, g{f}, {q}.grad)", depth)
 
-    def _term_step(self, t, mirror):
-        pair, share_fn = t.pair, t.mirror
-        if t.along_gradient:
-            F = self.factor[t.sums[0]]
-            put_f = _setter(F)
-            if not mirror:
-                @inline
-                def along(q, own, prm, state):
-                    sums, f = state
-                    return sums, put_f(f, f[F] + pair(q, own, prm))
-                return along
-
-            @inline
-            def along_once(q, own, prm, state):
-                sums, share, f, fs = state
-                return sums, share, put_f(f, f[F] + pair(q, own, prm)), put_f(fs, fs[F] + share_fn(q, own, prm))
-            return along_once
-        idx = tuple(self.index[c] for c in t.sums)
-        get, put = _getter(idx), _putter(idx)
-        if not mirror:
-            @inline
-            def add(q, own, prm, state):
-                sums, f = state
-                return put(sums, pair(q, own, prm, get(sums))), f
-            return add
-        if share_fn is None:  # a wall-only term: walls take no share
-            @inline
-            def add_own(q, own, prm, state):
-                sums, share, f, fs = state
-                return put(sums, pair(q, own, prm, get(sums))), share, f, fs
-            return add_own
-
-        @inline
-        def add_both(q, own, prm, state):
-            sums, share, f, fs = state
-            return put(sums, pair(q, own, prm, get(sums))), put(share, share_fn(q, own, prm, get(share))), f, fs
-        return add_both
-
-    def _flush(self, channel, mirror):
-        K, F = self.index[channel], self.factor[channel]
-        put = _setter(K)
-        if not mirror:
-            @inline
-            def flush(q, own, prm, state):
-                sums, f = state
-                return put(sums, axpy(sums[K], f[F], q.grad)), f
-            return flush
-
-        @inline
-        def flush_once(q, own, prm, state):
-            sums, share, f, fs = state
-            return put(sums, axpy(sums[K], f[F], q.grad)), put(share, axpy(share[K], fs[F], q.grad)), f, fs
-        return flush_once
-
-    def initial(self):
-        """(own, prm) -> the sums at the start: zeros, and each term's `start`."""
-        zeros_ = self.zeros
-        steps = []
+    def initial(self, code, depth=1):
+        """The channels at the start of a particle's sums: zeros, and each term's `start`."""
+        self.zero_all(code, depth=depth)
         for t in self.spec.terms:
             if t.start is not None:
-                put, start = _putter(tuple(self.index[c] for c in t.sums)), t.start
+                code.add(f"{_targets([self.channel(c) for c in t.sums])} = {code.ref(t.start, 'start')}(own, prm)",
+                         depth)
 
-                @inline
-                def from_start(own, prm, sums, put=put, start=start):
-                    return put(sums, start(own, prm))
-                steps.append(from_start)
-        return _initial_chain(zeros_, steps)
-
-    def finishes(self):
-        """(own, prm, sums) -> sums after every term's finish, in list order."""
-        steps = []
+    def finishes(self, code, depth=1):
         for t in self.spec.terms:
-            if t.finish is None:
+            if t.finish is not None:
+                code.add(f"{_targets([self.channel(c) for c in t.writes])} = {code.ref(t.finish, 'finish')}(own, prm, "
+                         f"{_values([self.channel(c) for c in t.reads])})", depth)
+
+    def store(self, code, outputs, depth=1, add=None):
+        """Store (or add) the channels into their outputs (one array per statement: numba loses
+        stores to arrays unpacked from a tuple)."""
+        for o in outputs:
+            c, width = self.channel(o.channel), _width(self.shape[o.channel], self.dim)
+            adding = o.add if add is None else add
+            flag = self.shape[o.channel] == FLAG and adding
+            code.add(f"a = out[{o.array}]", depth)
+            if o.column is None and width == 1:
+                code.add(f"a[i] += {c}" if adding else f"a[i] = {c}", depth)
                 continue
-            get = _getter(tuple(self.index[c] for c in t.reads))
-            put = _putter(tuple(self.index[c] for c in t.writes))
-            fn = t.finish
+            col = 0 if o.column is None else o.column
+            for n in range(width):
+                value = c if width == 1 else f"{c}[{n}]"
+                at = f"a[i, {col + n}]"
+                if flag:
+                    code.add(f"{at} = max({at}, {value})", depth)
+                else:
+                    code.add(f"{at} += {value}" if adding else f"{at} = {value}", depth)
 
-            @inline
-            def finish(own, prm, sums, get=get, put=put, fn=fn):
-                return put(sums, fn(own, prm, get(sums)))
-            steps.append(finish)
-        return _acc_chain(steps)
-
-    def store(self):
-        """(i, sums, out) storing the outputs of the spec."""
-        steps = [_store_one(self.index[o.channel], self.shape[o.channel], o, self.dim) for o in self.spec.outputs]
-        return _out_chain(steps)
-
-
-def _guarded(step, test):
-    @inline
-    def guarded(q, own, prm, state):
-        if test(q.kind):
-            return step(q, own, prm, state)
-        return state
-    return guarded
-
-
-def _in_range(step, within):
-    @inline
-    def in_range(q, own, prm, state):
-        if within(q.r2, prm):
-            return step(q, own, prm, state)
-        return state
-    return in_range
-
-
-def _initial_chain(zeros_, steps):
-    if not steps:
-        @inline
-        def initial(own, prm):
-            return zeros_()
-        return initial
-    head, rest = steps[0], _initial_chain(zeros_, steps[1:])
-
-    @inline
-    def initial_step(own, prm):
-        return head(own, prm, rest(own, prm))
-    return initial_step
-
-
-def _acc_chain(steps):
-    if not steps:
-        @inline
-        def same(own, prm, sums):
-            return sums
-        return same
-    head, rest = steps[0], _acc_chain(steps[1:])
-
-    @inline
-    def step(own, prm, sums):
-        return rest(own, prm, head(own, prm, sums))
-    return step
-
-
-def _out_chain(steps):
-    if not steps:
-        @inline
-        def nothing(i, sums, out):
-            pass
-        return nothing
-    head, rest = steps[0], _out_chain(steps[1:])
-
-    @inline
-    def step(i, sums, out):
-        head(i, sums, out)
-        rest(i, sums, out)
-    return step
-
-
-def _width(shape, dim):
-    return dim if shape == VECTOR else dim * dim if shape == MATRIX else 1
-
-
-def _store_one(k, shape, output, dim):
-    """Store (or add) sums[k] into out[output.array] (one array per statement: numba loses stores
-    to arrays unpacked from a tuple)."""
-    K, A, W, ADD = k, output.array, _width(shape, dim), output.add
-    if output.column is None and W == 1:
-        @inline
-        def store_scalar(i, sums, out):
-            a = out[A]
-            if ADD:
-                a[i] += sums[K]
+    def load(self, code, homes, depth=1):
+        """The channels from their homes."""
+        for o in homes:
+            c, shape = self.channel(o.channel), self.shape[o.channel]
+            width = _width(shape, self.dim)
+            col = 0 if o.column is None else o.column
+            if o.column is None and width == 1:
+                code.add(f"{c} = out[{o.array}][i]", depth)
+            elif width == 1:
+                code.add(f"{c} = out[{o.array}][i, {col}]", depth)
+            elif shape == VECTOR:
+                code.add(f"a = out[{o.array}]", depth)
+                code.add(f"{c} = (" + ", ".join(f"a[i, {col + n}]" for n in range(width)) + ")", depth)
             else:
-                a[i] = sums[K]
-        return store_scalar
-    C = 0 if output.column is None else output.column
-    if W == 1:
-        @inline
-        def store_column(i, sums, out):
-            a = out[A]
-            if ADD:
-                a[i, C] += sums[K]
-            else:
-                a[i, C] = sums[K]
-        return store_column
-
-    @inline
-    def store_row(i, sums, out):
-        a = out[A]
-        v = sums[K]
-        for n in range(W):
-            if ADD:
-                a[i, C + n] += v[n]
-            else:
-                a[i, C + n] = v[n]
-    return store_row
+                code.add(f"{c} = load_matrix(out[{o.array}], i, {col}, DIM)", depth)
 
 
 # ------------------------------------------------------------------ the gather form
@@ -432,42 +248,49 @@ def _leave(i, S, prm, out):
     pass
 
 
-@inline
-def _nothing_near(j, r2, S, prm):
-    return False
-
-
 def gather_parts(spec, dim, features):
     """The PassParts of `spec` for the gather shell (sphnb.loops.gather_pass)."""
     L = _Layout(spec, dim, features)
-    sweep = [t for t in spec.terms if t.within is None and t.couples != (REPULSIVE_WALL,)]
-    walls = [t for t in spec.terms if t.couples == (REPULSIVE_WALL,)]
+    sweep = [t for t in L.main if t.within is None]
     near_terms = [t for t in spec.terms if t.within is not None]
     if len({t.within for t in near_terms}) > 1:
         raise ValueError(f"{spec.name}: terms with different ranges")
-    fold, wall_fold = L.steps(sweep, False), L.steps(walls, False)
-    make_own, make_end, make_pair, make_wall_pair = L.make_own, L.make_end, L.make_pair, L.make_wall_pair
-    initial, finishes, store, no_factors = L.initial(), L.finishes(), L.store(), L.no_factors
-    REPULSIVE = L.repulsive
+    factors = [f"f{n} = 0.0" for n in L.factor.values()]
 
-    @inline
-    def begin(i, S, prm):
-        own = make_own(i, S, prm)
-        return own, initial(own, prm)
+    code = _Code("begin", "i, S, prm", L.names)
+    code.add("own = make_own(i, S, prm)")
+    L.initial(code)
+    code.add(f"return own, ({L.all_channels()})")
+    begin = code.compile()
 
-    @inline
-    def pair(i, j, d, r2, S, prm, own, sums):
-        k = S.kind[j]
-        if REPULSIVE and k == REPULSIVE_WALL:
-            return wall_fold(make_wall_pair(own, j, d, r2, k, S, prm)[1], own, prm, (sums, no_factors()))[0]
-        taken, q = make_pair(own, j, d, r2, k, S, prm)
-        if not taken:
-            return sums
-        return fold(q, own, prm, (sums, no_factors()))[0]
+    code = _Code("pair", "i, j, d, r2, S, prm, own, sums", L.names)
+    L.unpack(code, "sums")
+    code.add("k = S.kind[j]")
+    if L.repulsive:
+        code.add("if k == REPULSIVE_KIND:")
+        if L.walls:
+            code.add("qw = make_wall_pair(own, j, d, r2, k, S, prm)[1]", 2)
+            L.steps(code, L.walls, False, q="qw", depth=2)
+            code.add(f"return ({L.all_channels()})", 2)
+        else:
+            code.add("return sums", 2)
+    code.add("taken, q = make_pair(own, j, d, r2, k, S, prm)")
+    if L.filtered:
+        code.add("if not taken:")
+        code.add("return sums", 2)
+    for line in factors:
+        code.add(line)
+    L.steps(code, sweep, False)
+    code.add(f"return ({L.all_channels()})")
+    pair = code.compile()
 
-    @inline
-    def end(i, own, sums, S, prm, out):
-        store(i, finishes(make_end(i, S, prm, own), prm, sums), out)
+    code = _Code("end", "i, own, sums, S, prm, out", L.names)
+    if L.finish_loads:
+        code.add("own = make_end(i, S, prm, own)")
+    L.unpack(code, "sums")
+    L.finishes(code)
+    L.store(code, spec.outputs)
+    end = code.compile()
 
     near, near_pair = _near_sweep(L, near_terms, dim, features) if near_terms else (None, None)
     wants = _wanted(spec) if spec.direct else None
@@ -477,8 +300,7 @@ def gather_parts(spec, dim, features):
 def _near_sweep(L, near_terms, dim, features):
     """(near, near_pair) of the gather shell: the fluid neighbours within the terms' range, and
     those terms over them."""
-    within, no_factors = near_terms[0].within, L.no_factors
-    near_fold = L.steps(near_terms, False)
+    within = near_terms[0].within
     make_near_pair = pair_builder(dim, resolve((), needs_of(near_terms)[1])[1], features,
                                   moment_columns(dim, features.velocity_gradient))
 
@@ -486,11 +308,12 @@ def _near_sweep(L, near_terms, dim, features):
     def near(j, r2, S, prm):
         return within(r2, prm) & (S.kind[j] == FLUID)
 
-    @inline
-    def near_pair(i, j, d, r2, S, prm, own, sums):
-        return near_fold(make_near_pair(own, j, d, r2, FLUID, S, prm)[1], own, prm, (sums, no_factors()))[0]
-
-    return near, near_pair
+    code = _Code("near_pair", "i, j, d, r2, S, prm, own, sums", {**L.names, "make_near_pair": make_near_pair})
+    L.unpack(code, "sums")
+    code.add("q = make_near_pair(own, j, d, r2, FLUID_KIND, S, prm)[1]")
+    L.steps(code, near_terms, False)
+    code.add(f"return ({L.all_channels()})")
+    return near, code.compile()
 
 
 def _wanted(spec):
@@ -511,12 +334,12 @@ def _rest(spec, L):
         return _leave
     if spec.rest != FINISH_ZERO:
         return spec.rest
-    make_all, zeros_, finishes, store = L.make_all, L.zeros, L.finishes(), L.store()
-
-    @inline
-    def rest(i, S, prm, out):
-        store(i, finishes(make_all(i, S, prm), prm, zeros_()), out)
-    return rest
+    code = _Code("rest", "i, S, prm, out", L.names)
+    code.add("own = make_all(i, S, prm)")
+    L.zero_all(code)
+    L.finishes(code)
+    L.store(code, spec.outputs)
+    return code.compile()
 
 
 # ------------------------------------------------------------------ the each-pair-once form
@@ -526,138 +349,66 @@ def once_parts(spec, dim, features, outputs):
     """The OnceParts of `spec` for the each-pair-once shell (sphnb.loops.pair_once_pass).
     `outputs` is the number of output arrays the caller passes before the scratch array."""
     L = _Layout(spec, dim, features, once=True)
-    if any(t.within is not None for t in spec.terms) and not all(t.pair is not None for t in spec.terms if t.within):
-        raise ValueError(f"{spec.name}: a ranged term without a pair part")
     summed = [c for c in spec.channels if any(c.name in t.sums for t in spec.terms if t.pair is not None)]
-    homes, scratch = {}, 0
+    homes, scratch = [], 0
     stored = {o.channel: o for o in spec.outputs if not o.add}
     for c in summed:
         if c.name in stored:
-            homes[c.name] = stored[c.name]
+            homes.append(stored[c.name])
         else:
-            homes[c.name] = Output(c.name, outputs, scratch)
+            homes.append(Output(c.name, outputs, scratch))
             scratch += _width(c.shape, dim)
-    walls = [t for t in spec.terms if t.couples == (REPULSIVE_WALL,)]
-    main = [t for t in spec.terms if t.couples != (REPULSIVE_WALL,)]
-    fold, wall_fold = L.steps(main, True), L.steps(walls, True)
-    make_own, make_pair, make_wall_pair = L.make_own, L.make_pair, L.make_wall_pair
-    zeros_, initial, finishes, store, no_factors = L.zeros, L.initial(), L.finishes(), L.store(), L.no_factors
-    # every pair's neighbour is tested for a repulsive wall, whatever the scene's walls: one
-    # code layout of the pass for every wall model (its results were validated with it)
-    REPULSIVE = True
-    select, rest = spec.select, _rest(spec, L)
-    FINISH_REST = spec.rest == FINISH_ZERO
-    home_store = _out_chain([_store_one(L.index[n], L.shape[n], o, dim) for n, o in homes.items()])
-    home_add = _out_chain([_add_one(L.index[n], L.shape[n], o, dim) for n, o in homes.items()])
-    home_load = _acc_load_chain([_load_one(L.index[n], L.shape[n], o, dim) for n, o in homes.items()])
+    names = {**L.names, "select": spec.select, "rest": _rest(spec, L)}
 
-    @inline
-    def zero(i, S, prm, out):
-        home_store(i, initial(make_own(i, S, prm), prm), out)
+    code = _Code("zero", "i, S, prm, out", names)
+    if any(t.start is not None for t in spec.terms):
+        code.add("own = make_own(i, S, prm)")
+    L.initial(code)
+    L.store(code, homes, add=False)
+    zero = code.compile()
 
-    @inline
-    def begin(i, S, prm):
-        return make_own(i, S, prm), zeros_()
+    code = _Code("begin", "i, S, prm", names)
+    L.zero_all(code)
+    code.add(f"return make_own(i, S, prm), ({L.all_channels()})")
+    begin = code.compile()
 
-    @inline
-    def terms(i, j, d, r2, S, prm, own, sums):
-        k = S.kind[j]
-        if REPULSIVE and k == REPULSIVE_WALL:
-            q = make_wall_pair(own, j, d, r2, k, S, prm)[1]
-            state = wall_fold(q, own, prm, (sums, zeros_(), no_factors(), no_factors()))
-            return state[0], state[1]
-        taken, q = make_pair(own, j, d, r2, k, S, prm)
-        if not taken:
-            return sums, zeros_()
-        state = fold(q, own, prm, (sums, zeros_(), no_factors(), no_factors()))
-        return state[0], state[1]
+    code = _Code("terms", "i, j, d, r2, S, prm, own, sums", names)
+    L.unpack(code, "sums")
+    L.zero_all(code, prefix="s")
+    code.add("k = S.kind[j]")
+    code.add("if k == REPULSIVE_KIND:")  # tested whatever the scene's walls: one layout for every wall model
+    if L.walls:
+        code.add("qw = make_wall_pair(own, j, d, r2, k, S, prm)[1]", 2)
+        L.steps(code, L.walls, True, q="qw", depth=2)
+    code.add(f"return ({L.all_channels()}), ({L.all_channels('s')})", 2)
+    code.add("taken, q = make_pair(own, j, d, r2, k, S, prm)")
+    if L.filtered:
+        code.add("if not taken:")
+        code.add(f"return sums, ({L.all_channels('s')})", 2)
+    for n in L.factor.values():
+        code.add(f"f{n} = 0.0")
+        code.add(f"g{n} = 0.0")
+    L.steps(code, L.main, True)
+    code.add(f"return ({L.all_channels()}), ({L.all_channels('s')})")
+    terms = code.compile()
 
-    @inline
-    def add(out, i, sums):
-        home_add(i, sums, out)
+    code = _Code("add", "out, i, sums", names)
+    L.unpack(code, "sums")
+    if homes:
+        L.store(code, homes, add=True)
+    else:
+        code.add("pass")
+    add = code.compile()
 
-    @inline
-    def finish(i, S, prm, out):
-        if select(i, S, prm) or FINISH_REST:
-            own = make_own(i, S, prm)
-            store(i, finishes(own, prm, home_load(i, out, zeros_())), out)
-        else:
-            rest(i, S, prm, out)
+    code = _Code("finish", "i, S, prm, out", names)
+    code.add(f"if select(i, S, prm) or {spec.rest == FINISH_ZERO}:")
+    code.add("own = make_own(i, S, prm)", 2)
+    L.zero_all(code, depth=2)
+    L.load(code, homes, depth=2)
+    L.finishes(code, depth=2)
+    L.store(code, spec.outputs, depth=2)
+    code.add("else:")
+    code.add("rest(i, S, prm, out)", 2)
+    finish = code.compile()
 
     return OnceForm(OnceParts(zero, begin, terms, add, finish), scratch)
-
-
-def _add_one(k, shape, home, dim):
-    K, A, W, FLAGGED = k, home.array, _width(shape, dim), shape == FLAG
-    C = 0 if home.column is None else home.column
-    if home.column is None and W == 1:
-        @inline
-        def add_scalar(i, sums, out):
-            a = out[A]
-            a[i] += sums[K]
-        return add_scalar
-    if W == 1:
-        @inline
-        def add_column(i, sums, out):
-            a = out[A]
-            if FLAGGED:
-                a[i, C] = max(a[i, C], sums[K])
-            else:
-                a[i, C] += sums[K]
-        return add_column
-
-    @inline
-    def add_row(i, sums, out):
-        a = out[A]
-        v = sums[K]
-        for n in range(W):
-            a[i, C + n] += v[n]
-    return add_row
-
-
-def _load_one(k, shape, home, dim):
-    """(i, out, sums) -> sums with channel k read from its home."""
-    A, W, DIM = home.array, _width(shape, dim), dim
-    C = 0 if home.column is None else home.column
-    put = _setter(k)
-    if home.column is None and W == 1:
-        @inline
-        def load_scalar(i, out, sums):
-            return put(sums, out[A][i])
-        return load_scalar
-    if W == 1:
-        @inline
-        def load_column(i, out, sums):
-            return put(sums, out[A][i, C])
-        return load_column
-    if shape == VECTOR and DIM == 2:
-        @inline
-        def load_vector2(i, out, sums):
-            a = out[A]
-            return put(sums, (a[i, C], a[i, C + 1]))
-        return load_vector2
-    if shape == VECTOR:
-        @inline
-        def load_vector3(i, out, sums):
-            a = out[A]
-            return put(sums, (a[i, C], a[i, C + 1], a[i, C + 2]))
-        return load_vector3
-
-    @inline
-    def load_matrix_row(i, out, sums):
-        return put(sums, load_matrix(out[A], i, C, DIM))
-    return load_matrix_row
-
-
-def _acc_load_chain(steps):
-    if not steps:
-        @inline
-        def same(i, out, sums):
-            return sums
-        return same
-    head, rest = steps[0], _acc_load_chain(steps[1:])
-
-    @inline
-    def step(i, out, sums):
-        return rest(i, out, head(i, out, sums))
-    return step

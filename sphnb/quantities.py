@@ -26,6 +26,7 @@ Pair (of neighbour j):
     colour_grad     j's colour gradient g_j, and div_r its div r_j
     normal          j's outward unit normal -g_j / |g_j| (where the pass accepts j)
 """
+from collections import namedtuple
 from typing import NamedTuple
 
 import numpy as np
@@ -129,59 +130,65 @@ def resolve(own, needs):
     return frozenset(_closure(own, _OWN_DEPENDS)), frozenset(pair)
 
 
-def particle_builder(dim, own, features, columns, given=frozenset()):
-    """(i, S, prm, known) -> Particle with the fields in `given` taken from the Particle
-    `known` and the others in `own` loaded (the rest zero). Pass `zero_particle(dim)` as
-    `known` where nothing is given."""
-    DIM = dim
-    L = {name: name in own and name not in given for name in PARTICLE_FIELDS}
-    G = {name: name in given for name in PARTICLE_FIELDS}
-    L_V, L_RHO, L_INV, L_P, L_C, L_M, L_VOL = (L[k] for k in ("v", "rho", "inv_rho", "p", "c", "m", "vol"))
-    G_V, G_RHO, G_INV, G_P, G_C, G_M, G_VOL = (G[k] for k in ("v", "rho", "inv_rho", "p", "c", "m", "vol"))
-    L_B = bool(features.kernel_correction) and L["correction"]
-    G_B = G["correction"]
-    # grad v_i and whether i's support is full, for the reconstructed solver
-    RECONSTRUCT = features.scheme == Scheme.RIEMANN_RECONSTRUCTED
-    L_GV, G_GV = L["grad_v"] and RECONSTRUCT, G["grad_v"]
-    L_FULL, G_FULL = L["full"] and RECONSTRUCT, G["full"]
-    L_SURF, L_G, L_NORMAL, L_DIVR, L_MAT = L["at_surface"], L["colour_grad"], L["normal"], L["div_r"], L["material"]
-    G_SURF, G_G, G_NORMAL, G_DIVR, G_MAT = G["at_surface"], G["colour_grad"], G["normal"], G["div_r"], G["material"]
-    B_COL, GV_COL, DIV_R = columns.correction, columns.velocity_gradient, columns.div_r
-    FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM  # div r of a full support (physics.correction)
-    material = material_lookup(features.materials)
+def _compiled(source, name, names):
+    """An inlined function from its Python source (the builders below write only the statements
+    of the fields they are asked for: less for numba to type and lower than pruned branches)."""
+    namespace = dict(names)
+    exec(compile(source, f"<sphnb.quantities {name}>", "exec"), namespace)
+    return inline(namespace[name])
 
-    @inline
-    def build(i, S, prm, known):
-        rho = known.rho if G_RHO else S.rho[i] if L_RHO else 0.0
+
+def particle_builder(dim, own, features, columns, given=None):
+    """(i, S, prm) -> Particle with the fields in `own` (the rest zero); with `given`,
+    (i, S, prm, known) -> the same with the fields in `given` taken from the Particle `known`.
+
+    The fields are loaded in a fixed order: with fast-math reassociation the order of the loads
+    decides how LLVM groups the sums that use them, and so their last bits."""
+    with_known = given is not None
+    given = frozenset(given or ())
+    load_kc = bool(features.kernel_correction)
+    reconstruct = features.scheme == Scheme.RIEMANN_RECONSTRUCTED
+
+    def field(name, loaded, zero):
+        if name in given:
+            return f"known.{name}"
+        return loaded if name in own else zero
+
+    statements = [
+        ("rho", field("rho", "S.rho[i]", "0.0")),
         # B_i of the kernel correction (from the moments pass), or the identity the pairs ignore
-        b = known.correction if G_B else load_matrix(S.moments, i, B_COL, DIM) if L_B else identity(DIM)
-        grad_v = known.grad_v if G_GV else load_matrix(S.moments, i, GV_COL, DIM) if L_GV else zero_matrix(DIM)
-        full = known.full if G_FULL else S.moments[i, DIV_R] >= FULL_DIV_R if L_FULL else False
-        surface = known.at_surface if G_SURF else at_free_surface(S.moments[i, DIV_R], DIM) if L_SURF else False
-        m = known.m if G_M else S.m[i] if L_M else 0.0
-        g = known.colour_grad if G_G else load(S.moments, i, DIM) if L_G else zeros(DIM)
-        normal = known.normal if G_NORMAL else scale(-1.0 / np.sqrt(norm2(g)), g) if L_NORMAL else zeros(DIM)
-        return Particle(i, known.v if G_V else load(S.v, i, DIM) if L_V else zeros(DIM), rho,
-                        known.inv_rho if G_INV else 1.0 / rho if L_INV else 0.0,
-                        known.p if G_P else S.p[i] if L_P else 0.0, known.c if G_C else S.c[i] if L_C else 0.0, m,
-                        known.vol if G_VOL else m / rho if L_VOL else 0.0, b, grad_v, full, surface, g, normal,
-                        known.div_r if G_DIVR else S.moments[i, DIV_R] if L_DIVR else 0.0,
-                        known.material if G_MAT else material(prm, S.materials, S.material, i) if L_MAT
-                        else Material(0.0, 0.0, 0.0, 0.0))
-
-    return build
-
-
-def zero_particle_maker(dim):
-    """() -> a Particle of zeros (what `particle_builder` is given where nothing is known)."""
-    DIM = dim
-
-    @inline
-    def zero_particle():
-        return Particle(0, zeros(DIM), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, identity(DIM), zero_matrix(DIM), False, False,
-                        zeros(DIM), zeros(DIM), 0.0, Material(0.0, 0.0, 0.0, 0.0))
-
-    return zero_particle
+        ("b", field("correction", "load_matrix(S.moments, i, B_COL, DIM)" if load_kc else "identity(DIM)",
+                    "identity(DIM)")),
+        # grad v_i and whether i's support is full, for the reconstructed solver
+        ("grad_v", field("grad_v", "load_matrix(S.moments, i, GV_COL, DIM)" if reconstruct else "zero_matrix(DIM)",
+                         "zero_matrix(DIM)")),
+        ("full", field("full", "S.moments[i, DIV_R] >= FULL_DIV_R" if reconstruct else "False", "False")),
+        ("surface", field("at_surface", "at_free_surface(S.moments[i, DIV_R], DIM)", "False")),
+        ("m", field("m", "S.m[i]", "0.0")),
+        ("g", field("colour_grad", "load(S.moments, i, DIM)", "zeros(DIM)")),
+        ("normal", field("normal", "scale(-1.0 / np.sqrt(norm2(g)), g)", "zeros(DIM)")),
+        ("v", field("v", "load(S.v, i, DIM)", "zeros(DIM)")),
+        ("inv_rho", field("inv_rho", "1.0 / rho", "0.0")),
+        ("p", field("p", "S.p[i]", "0.0")),
+        ("c", field("c", "S.c[i]", "0.0")),
+        ("vol", field("vol", "m / rho", "0.0")),
+        ("div_r", field("div_r", "S.moments[i, DIV_R]", "0.0")),
+        ("mat", field("material", "material(prm, S.materials, S.material, i)", "NO_MATERIAL")),
+    ]
+    signature = "i, S, prm, known" if with_known else "i, S, prm"
+    variables = dict(zip(Particle._fields, ("i", "v", "rho", "inv_rho", "p", "c", "m", "vol", "b", "grad_v", "full",
+                                            "surface", "g", "normal", "div_r", "mat")))
+    # the record holds just the fields asked for: less for numba and LLVM than zeros in every field
+    fields = [f for f in Particle._fields if f == "i" or f in own or f in given]
+    record = namedtuple("Particle", fields)
+    source = f"def build({signature}):\n" + "".join(f"    {k} = {v}\n" for k, v in statements)
+    source += f"    return Record({', '.join(variables[f] for f in fields)})\n"
+    names = dict(Record=record, load_matrix=load_matrix, identity=identity, zero_matrix=zero_matrix,
+                 at_free_surface=at_free_surface, load=load, zeros=zeros, scale=scale, norm2=norm2, np=np,
+                 material=material_lookup(features.materials), NO_MATERIAL=Material(0.0, 0.0, 0.0, 0.0), DIM=dim,
+                 B_COL=columns.correction, GV_COL=columns.velocity_gradient, DIV_R=columns.div_r,
+                 FULL_DIV_R=FULL_SUPPORT_DIV_R_SHARE * dim)  # div r of a full support (physics.correction)
+    return _compiled(source, "build", names)
 
 
 def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=None):
@@ -208,11 +215,6 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
     FULL_DIV_R = FULL_SUPPORT_DIV_R_SHARE * DIM
     P_LAST = pressure_last
     FILTER = accepts is not None
-    if accepts is None:
-        @inline
-        def accepts(kind, g, prm):
-            return True
-    zero_pair = zero_pair_maker(dim)
 
     @inline
     def neighbour_velocity(v_i, j, k_j, S, prm):
@@ -249,52 +251,71 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
             p_star, u_star = riemann_limited(u_l, u_r, p_i - dp_h, p_j + dp_h, rho_bar, 0.5 * (c_i + c_j))
         return p_star, interface_velocity(v_i, v_j, rho_i, rho_j, e, u_star)
 
-    @inline
-    def build(own, j, d, r2, k_j, S, prm):
-        g = load(S.moments, j, DIM) if N_G or FILTER else zeros(DIM)
-        if FILTER and not accepts(k_j, g, prm):
-            return False, zero_pair(j, k_j, d, r2)
-        normal = scale(-1.0 / np.sqrt(norm2(g)), g) if N_NORMAL else zeros(DIM)
-        r = np.sqrt(r2) if N_R else 0.0
-        v_pair = neighbour_velocity(own.v, j, k_j, S, prm) if N_VPAIR else zeros(DIM)
-        rho_j = S.rho[j] if N_RHO else 0.0
-        p_j = S.p[j] if N_P and not P_LAST else 0.0
-        c_j = S.c[j] if N_C else 0.0
-        m_j = S.m[j] if N_M else 0.0
-        if N_P and P_LAST:
-            p_j = S.p[j]
-        fw = wendland_dw_over_r(r, prm.h, prm.a_d) if N_FW else 0.0
-        grad = scale(fw, d) if N_GRAD else zeros(DIM)
-        rho_bar = 0.5 * (own.rho + rho_j) if N_RHOBAR else 0.0
+    def field(need, value, zero):
+        return value if need else zero
+
+    lines = []
+    if N_G or FILTER:
+        lines.append("g = load(S.moments, j, DIM)")
+    else:
+        lines.append("g = zeros(DIM)")
+    if FILTER:
+        lines += ["if not accepts(k_j, g, prm):", "    return False, zero_pair(j, k_j, d, r2)"]
+    lines += [
+        "normal = " + field(N_NORMAL, "scale(-1.0 / np.sqrt(norm2(g)), g)", "zeros(DIM)"),
+        "r = " + field(N_R, "np.sqrt(r2)", "0.0"),
+        "v_pair = " + field(N_VPAIR, "neighbour_velocity(own.v, j, k_j, S, prm)", "zeros(DIM)"),
+        "rho_j = " + field(N_RHO, "S.rho[j]", "0.0"),
+        "p_j = " + field(N_P and not P_LAST, "S.p[j]", "0.0"),
+        "c_j = " + field(N_C, "S.c[j]", "0.0"),
+        "m_j = " + field(N_M, "S.m[j]", "0.0"),
+    ]
+    if N_P and P_LAST:
+        lines.append("p_j = S.p[j]")
+    lines += [
+        "fw = " + field(N_FW, "wendland_dw_over_r(r, prm.h, prm.a_d)", "0.0"),
+        "grad = " + field(N_GRAD, "scale(fw, d)", "zeros(DIM)"),
+        "rho_bar = " + field(N_RHOBAR, "0.5 * (own.rho + rho_j)", "0.0"),
         # both supports full (div r, the moments pass): at a free surface the gradient is
         # blended out and a thin jet is all surface, so the limited solver stays there
-        full = RECONSTRUCT and own.full and k_j == FLUID and S.moments[j, DIV_R] >= FULL_DIV_R
-        g_j = load_matrix(S.moments, j, GV_COL, DIM) if full else zero_matrix(DIM)
-        p_star, v_star = 0.0, zeros(DIM)
-        if N_STATE:
-            p_star, v_star = pair_state(own.v, v_pair, own.rho, rho_j, own.p, p_j, own.c, c_j, d, r, full,
-                                        own.grad_v, g_j, prm)
-        vol = geometric_volume(m_j, rho_j, k_j, prm.wall_rho0) if N_VOL else 0.0
-        grad_c = grad
-        if KERNEL_CORRECTION:  # the mean B of a fluid pair, B_i for a wall (physics.correction)
-            if k_j == FLUID:
-                grad_c = mean_matvec(own.correction, load_matrix(S.moments, j, B_COL, DIM), grad)
-            else:
-                grad_c = matvec(own.correction, grad)
-        return True, Pair(j, k_j, d, r2, r, load(S.v, j, DIM) if N_V else zeros(DIM), v_pair, rho_j, p_j, c_j, m_j,
-                          vol, fw, grad, wendland_w(r, prm.h, prm.a_d) if N_W else 0.0, rho_bar, full, p_star, v_star,
-                          grad_c, g, normal, S.moments[j, DIV_R] if N_DIVR else 0.0)
+        "full = " + field(RECONSTRUCT, "own.full and k_j == FLUID and S.moments[j, DIV_R] >= FULL_DIV_R", "False"),
+        "g_j = load_matrix(S.moments, j, GV_COL, DIM) if full else zero_matrix(DIM)",
+        "p_star, v_star = 0.0, zeros(DIM)",
+    ]
+    if N_STATE:
+        grad_v_i = "own.grad_v" if RECONSTRUCT else "zero_matrix(DIM)"
+        lines.append("p_star, v_star = pair_state(own.v, v_pair, own.rho, rho_j, own.p, p_j, own.c, c_j, d, r, full, "
+                     f"{grad_v_i}, g_j, prm)")
+    lines += ["vol = " + field(N_VOL, "geometric_volume(m_j, rho_j, k_j, prm.wall_rho0)", "0.0"), "grad_c = grad"]
+    if KERNEL_CORRECTION:  # the mean B of a fluid pair, B_i for a wall (physics.correction)
+        lines += ["if k_j == FLUID:", "    grad_c = mean_matvec(own.correction, load_matrix(S.moments, j, B_COL, DIM), grad)",
+                  "else:", "    grad_c = matvec(own.correction, grad)"]
+    # the record holds just the fields asked for: less for numba and LLVM than zeros in every field
+    fields = [f for f in Pair._fields if f in ("j", "kind", "d", "r2") or f in needs]
+    variables = dict(zip(Pair._fields, ("j", "k_j", "d", "r2", "r", "v", "v_pair", "rho_j", "p_j", "c_j", "m_j", "vol",
+                                        "fw", "grad", "w", "rho_bar", "full", "p_star", "v_star", "grad_c", "g",
+                                        "normal", "div_r")))
+    lines += [
+        "v = " + field(N_V, "load(S.v, j, DIM)", "zeros(DIM)"),
+        "w = " + field(N_W, "wendland_w(r, prm.h, prm.a_d)", "0.0"),
+        "div_r = " + field(N_DIVR, "S.moments[j, DIV_R]", "0.0"),
+        f"return True, Record({', '.join(variables[f] for f in fields)})",
+    ]
+    record = namedtuple("Pair", fields)
+    source = "def build(own, j, d, r2, k_j, S, prm):\n" + "".join(f"    {line}\n" for line in lines)
+    names = dict(Record=record, load=load, zeros=zeros, scale=scale, norm2=norm2, np=np, accepts=accepts,
+                 zero_pair=zero_pair_maker(dim, record), neighbour_velocity=neighbour_velocity, pair_state=pair_state,
+                 wendland_dw_over_r=wendland_dw_over_r, wendland_w=wendland_w, load_matrix=load_matrix,
+                 zero_matrix=zero_matrix, geometric_volume=geometric_volume, mean_matvec=mean_matvec, matvec=matvec,
+                 FLUID=FLUID, DIM=DIM, DIV_R=DIV_R, GV_COL=GV_COL, B_COL=B_COL, FULL_DIV_R=FULL_DIV_R)
+    return _compiled(source, "build", names)
 
-    return build
 
-
-def zero_pair_maker(dim):
-    """(j, kind, d, r2) -> a Pair of zeros beyond these."""
-    DIM = dim
-
-    @inline
-    def zero_pair(j, kind, d, r2):
-        return Pair(j, kind, d, r2, 0.0, zeros(DIM), zeros(DIM), 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, zeros(DIM), 0.0,
-                    0.0, False, 0.0, zeros(DIM), zeros(DIM), zeros(DIM), zeros(DIM), 0.0)
-
-    return zero_pair
+def zero_pair_maker(dim, record):
+    """(j, kind, d, r2) -> a pair record of zeros beyond these."""
+    zero = {"full": "False", **{f: "zeros(DIM)" for f in ("v", "v_pair", "grad", "v_star", "grad_c", "colour_grad",
+                                                          "normal")}}
+    values = {"j": "j", "kind": "kind", "d": "d", "r2": "r2"}
+    source = ("def zero_pair(j, kind, d, r2):\n    return Record(" +
+              ", ".join(values.get(f, zero.get(f, "0.0")) for f in record._fields) + ")\n")
+    return _compiled(source, "zero_pair", dict(Record=record, zeros=zeros, DIM=dim))
