@@ -8,7 +8,7 @@ scheme), each to T = t sqrt(2g/a) = 3 or beyond:
 - the 2-D column, configs/validation/dam_break.toml;
 - the slab, configs/validation/dam_break_slab3d.toml: the same column extruded across a channel
   periodic in y, 0.2 m deep, which must reproduce the
-  2-D front: the issue's target is an RMS difference of x/a within 1 % of Martin & Moyce's data
+  2-D front: the target is an RMS difference of x/a within 1 % of Martin & Moyce's data
   range (the front is compared at the experiment's times up to T = 3);
 - the fully 3-D square column, configs/validation/dam_break_column3d.toml (a x a x 2a in the
   corner of a 1 m x 1 m box), which spreads along x and y: its front along x is reported against

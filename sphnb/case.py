@@ -29,6 +29,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Iterable, NoReturn, Sequence
 
+import numpy as np
+
 from .options import Calibration, Choice, Integrator, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_stiffness
 from .physics.kernel import SUPPORT
@@ -75,6 +77,8 @@ SCHEME_LABELS = schema_key("physics", "scheme").labels
 SURFACE_TENSION_CALIBRATIONS = schema_key("physics", "surface_tension_calibration").labels
 
 C0_PER_REFERENCE_SPEED = 10.0
+# the domain reaches this many tank heights above the floor (Tank.reach)
+TOP_REACH = 2.0
 GEOMETRY_TOLERANCE = 1e-12
 FULL_WIDTH_TOLERANCE = 1e-9
 
@@ -338,6 +342,42 @@ class Tank:
     def lengths(self) -> tuple[float, ...]:
         """The tank's extent along each axis, the vertical one last."""
         return (self.width, self.depth, self.height) if self.depth > 0.0 else (self.width, self.height)
+
+    # The tank's geometry, in one place: the fluid fills [0, length] on every axis; walls stand
+    # beyond 0 and beyond the length on every axis that is not periodic, except above the open
+    # top: the side walls end at the tank's height, and the domain reaches TOP_REACH heights,
+    # where a splash may rise before a particle counts as lost.
+
+    @property
+    def reach(self) -> tuple[float, ...]:
+        """The extent of the domain a particle may be in: the tank's lengths, and TOP_REACH
+        heights up (the probes' range)."""
+        return self.lengths[:-1] + (TOP_REACH * self.height,)
+
+    def domain(self, margin: float, support: float) -> tuple[tuple[float, ...], tuple[float, ...]]:
+        """(lower, upper) corners of the neighbour grid: the tank, the walls' `margin` beyond it
+        on walled axes, a kernel `support` more, and TOP_REACH heights plus a support up."""
+        lower = tuple(0.0 if p else -margin - support for p in self.periodic)
+        upper = tuple(n if p else n + margin + support for n, p in zip(self.lengths[:-1], self.periodic[:-1]))
+        return lower, upper + (self.height if self.periodic[-1] else TOP_REACH * self.height + support,)
+
+    def containment(self, penetration: float) -> tuple[tuple[float, ...], tuple[float, ...], float]:
+        """(lo, hi, top): fluid must stay above lo and, on the horizontal axes, below hi (each wall's
+        line less the penetration allowed; unbounded across a periodic axis and above the open
+        top); the side walls end at `top`."""
+        vertical = len(self.lengths) - 1
+        lo = tuple(-math.inf if p else -penetration for p in self.periodic)
+        hi = tuple(math.inf if p or a == vertical else n + penetration
+                   for a, (n, p) in enumerate(zip(self.lengths, self.periodic)))
+        return lo, hi, math.inf if self.periodic[vertical] else self.height
+
+    def inside(self, x, margin: float):
+        """Rows of the (N, dim) positions x at least `margin` inside every side wall (the
+        horizontal axes)."""
+        keep = np.ones(len(x), bool)
+        for a, n in enumerate(self.lengths[:-1]):
+            keep &= (x[:, a] > margin) & (x[:, a] < n - margin)
+        return keep
 
 
 @dataclass(frozen=True)
@@ -1026,7 +1066,7 @@ def _probe_name(t: _Table) -> str:
 def _read_probe(t: _Table, tank: Tank) -> Probe:
     name = _probe_name(t)
     point = t.read("point")
-    reach = tank.lengths[:-1] + (2.0 * tank.height,)
+    reach = tank.reach
     if not all(0.0 <= c <= r for c, r in zip(point, reach)):
         across = " and ".join(f"0 to {r:g} m along {a}" for a, r in zip("xyz", reach[:-1]))
         t.fail(f"{t.key('point')} = {list(point)} lies outside the tank ({across}, "

@@ -24,8 +24,8 @@ after the outputs (`OnceForm.scratch_columns`), so that the shares of a particle
 pairs can be added to it.
 
 Each composed function is written out as Python source, one statement per term step with
-a local variable per channel, and compiled inlined into the shell's loop: a fold of small
-closures gave the same code but took numba half as long again to compile.
+a local variable per channel, and compiled inlined into the shell's loop: the same code as a
+fold of small closures would give, at a fraction of numba's compile time (docs/performance.md).
 """
 from typing import NamedTuple
 

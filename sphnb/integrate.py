@@ -412,7 +412,7 @@ def make_integrator(passes, cache=True):
     # Verlet's continuity pass visits each pair once (sphnb.loops.pair_once_pass): 0.72 to 0.80 of
     # the gather pass's time on the splash at 1 and 2 threads. Its moments and momentum passes stay
     # gather passes: in the each-pair-once form they took 0.93 to 1.02 of that on one thread and
-    # 1.01 to 1.09 on two, over two runs (docs/performance.md, "Each pair once")
+    # 1.01 to 1.09 on two, over two runs (docs/performance.md, "Each pair once against gather")
     continuity_once = passes.continuity_once
     stepper = make_stepper(DIM, tuple(features.periodic), features.materials, cache)
     equation_of_state = stepper.equation_of_state

@@ -10,8 +10,8 @@ compiled 40 % slower and ran 10 to 20 % slower than this.
 
 Every cached function of sphnb is keyed on a digest of all its sources (`SourcesKeyedCache`):
 numba's own key is the function's file alone, and a function that takes the parameters'
-named tuple (sphnb.params) read the fields of an older layout when only params.py had
-changed (gravity came out as another field).
+named tuple (sphnb.params) would read the fields of a stale layout after an edit of
+params.py alone.
 """
 import hashlib
 from pathlib import Path
@@ -46,8 +46,7 @@ class SourcesKeyedCache(FunctionCache):
 
     numba keys a closure's cache entry on its pickled closure variables. These closures
     call other compiled closures, and a pickled dispatcher carries a per-process random
-    identifier, so the default key changed in every process and nothing was ever found
-    in the cache. The key here is the tag (the function, and for a pass its feature set)
+    identifier, so numba's key differs in every process and would never find the cache. The key here is the tag (the function, and for a pass its feature set)
     plus the digest of the sources, so any edit invalidates it."""
 
     def __init__(self, py_func, tag):
@@ -79,10 +78,10 @@ def specialise(dispatcher, key):
     """Give a function that a factory makes a name of its own for `key` (its compile-time
     constants), before it is first compiled: numba names a compiled function's symbol after
     its module, qualified name and a per-process counter, so two specialisations made by the
-    same factory in two processes can carry the same symbol. Loaded from the disk cache into
-    one process, the first one loaded then served both: a validation driver that ran the
-    plain Riemann dam break before the limited splash got the plain solver in the splash
-    (its crater speed 0.671 instead of 0.864 of U/2). Returns the dispatcher."""
+    same factory in two processes can carry the same symbol, and loaded from the disk cache
+    into one process the first one loaded would serve both (a validation driver running the
+    plain Riemann dam break, then the limited splash, would give the splash the plain solver).
+    Returns the dispatcher."""
     py = dispatcher.py_func
     py.__qualname__ = f"{py.__qualname__}__{hashlib.sha256(key.encode()).hexdigest()[:12]}"
     return dispatcher
@@ -96,18 +95,16 @@ def _bind_linked_copies_locally():
     """Make every compiled function call the copies of its callees that were compiled into it.
 
     numba compiles each function into a library of its own and links into every caller a copy
-    of each callee (weak, `linkonce_odr`), which LLVM optimises again with the caller. At run
-    time the process binds each call to the first definition of that symbol it loaded, so
-    which copy runs depended on what the process had compiled or loaded before: a process
-    that compiled a pass itself ran the callee's own copy (compiled in its library first), a
-    process that loaded the pass from numba's disk cache ran the caller's copy. With
-    fast-math reassociation the two round differently: the same run of the same case gave
-    different last bits with a cold and a warm cache, and a run that compiled one function
-    in its own process parted from its reruns. Here the linked copies become `internal`
-    once their caller's module is optimised (optimisation still sees them as `linkonce_odr`,
-    so the code is what numba makes anyway): every call then binds to its caller's own copy,
-    in every process, however the code was obtained. The module other callers link stays
-    as numba makes it."""
+    of each callee (weak, `linkonce_odr`), which LLVM optimises again with the caller. A
+    process binds each call to the first definition of that symbol it has loaded, so which
+    copy runs would depend on what the process compiled or loaded before: the callee's own
+    copy in a process that compiled the pass itself, the caller's copy in one that loaded it
+    from numba's disk cache. With fast-math reassociation the two round differently, and the
+    same run of the same case would differ in its last bits between a cold and a warm cache.
+    Here the linked copies become `internal` once their caller's module is optimised
+    (optimisation still sees them as `linkonce_odr`, so the code is what numba makes anyway):
+    every call binds to its caller's own copy, in every process, however the code was
+    obtained. The module other callers link stays as numba makes it."""
     finalize = CPUCodeLibrary._finalize_final_module
     if getattr(finalize, "sphnb_binds_locally", False):
         return

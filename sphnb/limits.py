@@ -52,14 +52,8 @@ def wall_penetration(case, scene):
 
 def control(case, scene, limits):
     """The compiled time loop's settings."""
-    periodic = tuple(case.tank.periodic) + (False,) * (3 - case.dimension)
-    lengths = tuple(case.tank.lengths) + (0.0,) * (3 - case.dimension)
-    vertical = case.dimension - 1
-    pen = wall_penetration(case, scene)
-    # fluid must stay above the floor's line and between the side walls' lines, each less the
-    # penetration allowed; no walls across a periodic axis, none above the open top
-    lo = [-math.inf if p or a >= case.dimension else -pen for a, p in enumerate(periodic)]
-    hi = [math.inf if p or a >= vertical else n + pen for a, (n, p) in enumerate(zip(lengths, periodic))]
+    lo, hi, top = case.tank.containment(wall_penetration(case, scene))
+    lo, hi = lo + (-math.inf,) * (3 - case.dimension), hi + (math.inf,) * (3 - case.dimension)
     return Control(
         cfl=float(case.time.cfl),
         dt_const=float(min(limits["viscous"], limits["capillary"], limits["pair stiffness"], 1e30)),
@@ -73,7 +67,7 @@ def control(case, scene, limits):
         hi_x=hi[0],
         hi_y=hi[1],
         hi_z=hi[2],
-        top=math.inf if periodic[vertical] else case.tank.height,  # the side walls end at the tank's top
+        top=top,  # the side walls end at the tank's top
         shepard_interval=int(case.physics.shepard_interval),
         remove_outflow=case.tank.outflow == Outflow.REMOVE,
     )

@@ -1,6 +1,6 @@
 """Scene building: turn a validated Case into particles.
 
-Fluid bodies are filled from a lattice (docs/method.md, "Notation", and the README's
+Fluid bodies are filled from a lattice (docs/method.md, "Notation", and docs/case-file.md's
 "The paper's case"): `square` (2-D) and `cubic` (3-D) are one lattice of the given
 spacing; `staggered` (2-D) and `bcc` (3-D, body-centred cubic) are two interleaved
 lattices offset by half a spacing on every axis, so the nearest-neighbour distance is
@@ -355,13 +355,7 @@ def build_scene(case):
     kind = np.concatenate([kind, np.full(len(xw), kw, np.int8)])
 
     support = SUPPORT * h
-    periodic = tuple(case.tank.periodic)
-    lengths = case.tank.lengths
-    lower = tuple(0.0 if p else -margin - support for p in periodic)
-    # the tank is open at the top: splashes may rise above it, up to twice its height,
-    # before a particle counts as lost (the run then stops with "left the domain")
-    upper = tuple(n if p else n + margin + support for n, p in zip(lengths[:-1], periodic[:-1]))
-    upper += (lengths[-1] if periodic[-1] else 2.0 * lengths[-1] + support,)
-    grid = make_grid_spec(lower, upper, support, periodic=periodic)
+    lower, upper = case.tank.domain(margin, support)  # open at the top, up to TOP_REACH heights
+    grid = make_grid_spec(lower, upper, support, periodic=tuple(case.tank.periodic))
     material = np.zeros(len(x), np.int8)
     return Scene(x, v, rho, m, kind, material, layers, dw, r0, strength, grid)

@@ -51,10 +51,9 @@ DEFAULT_SCHEME = {"riemann-reconstructed": SCHEME_VARIANTS["riemann-reconstructe
 # the two surface-tension models, for the capillary cases
 SURFACE_TENSION_MODELS = {"pairwise": ["physics.surface_tension_model=pairwise"],
                           "csf": ["physics.surface_tension_model=csf"]}
-# what the free-surface options cost and buy, on top of the limited scheme (the default until
-# the reconstructed solver; free-slip walls, the kernel correction, Verlet at CFL 0.6): that
-# scheme before them, the one-evaluation integrator at its own stable step, and shifting with
-# density diffusion
+# what the free-surface options cost and buy, on top of the limited scheme: without free-slip
+# walls and the kernel correction, with the one-evaluation integrator at its own stable step,
+# and with shifting and density diffusion
 FREE_SURFACE_VARIANTS = {
     "limited, no slip, uncorrected": ["physics.scheme=riemann-limited", "tank.free_slip=false",
                                       "physics.kernel_correction=false"],
@@ -78,14 +77,6 @@ def _fluid(f):
 # ------------------------------------------------------------------ metrics, one per case
 
 
-def _inside(x, lengths, margin):
-    """Rows of x at least `margin` from every side wall (the first dim - 1 axes)."""
-    keep = np.ones(len(x), bool)
-    for a, n in enumerate(lengths[:-1]):
-        keep &= (x[:, a] > margin) & (x[:, a] < n - margin)
-    return keep
-
-
 def hydrostatic_metrics(path, case):
     """Interior pressure error against rho0 g (H - z), H from the fluid area (volume in 3-D),
     z the vertical coordinate."""
@@ -97,7 +88,7 @@ def hydrostatic_metrics(path, case):
     depth = float(np.sum(f["m"][fl] / f["rho"][fl])) / math.prod(lengths[:-1])
     scale = case.physics.rho0 * G * depth
     h = case.h
-    interior = (x[:, up] < depth - 2 * h) & _inside(x, lengths, 2 * h)
+    interior = (x[:, up] < depth - 2 * h) & case.tank.inside(x, 2 * h)
     diff = (p[interior] - case.physics.rho0 * G * (depth - x[interior, up])) / scale
     err = np.abs(diff)
     # rho0 g (H - y) is the pressure of an incompressible pool; the Tait fluid is denser below,
@@ -107,7 +98,7 @@ def hydrostatic_metrics(path, case):
     b = tait_stiffness(ph.rho0, ph.c0, ph.gamma)
     exact = tait_pressure(hydrostatic_density(depth - x[interior, up], ph.rho0, b, ph.gamma, G), ph.rho0, b, ph.gamma)
     diff_exact = (p[interior] - ph.background_pressure - exact) / scale
-    outside = np.count_nonzero(~_inside(x, lengths, 0.0) | (x[:, up] < 0))
+    outside = np.count_nonzero(~case.tank.inside(x, 0.0) | (x[:, up] < 0))
     # the noise: the spread of p - rho0 g (H - y) over the interior, apart from its mean offset
     return {"pressure_error_mean": float(np.mean(err)), "pressure_error_max": float(np.max(err)),
             "pressure_bias": float(np.mean(diff)), "pressure_noise": float(np.std(diff)),
@@ -204,8 +195,8 @@ def laplace_metrics(path, case):
     dp is the droplet's core pressure less that of the flat slab (the case's fluid block, if it
     has one; else 0), both averaged over the frames of the second half of the run: the Laplace
     law is the difference between a curved and a flat interface of the same model, and a single
-    frame carries a few per cent of acoustic ringing. The older estimate, the droplet's core
-    equation-of-state pressure plus the pair-force virial at the last frame, is kept as
+    frame carries a few per cent of acoustic ringing. A second estimate, the droplet's core
+    equation-of-state pressure plus the model's virial share at the last frame, is
     `sigma_virial` (for CSF it is the core pressure alone)."""
     from .output import read_run_attrs
 
@@ -412,7 +403,7 @@ class ValidationCase:
     config: str
     metric: object
     primary: str  # the error metric plotted against wall time
-    target: float  # the issue's target for the primary metric (same units)
+    target: float  # the target the primary metric should meet (same units)
     resolutions: list  # (label, nearest spacing dx, overrides)
     schemes: dict = field(default_factory=lambda: dict(SCHEME_VARIANTS))
     description: str = ""

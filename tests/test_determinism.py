@@ -1,12 +1,12 @@
 """One run, one result: a pass gives the same bits compiled in this process or loaded from
 numba's disk cache, whatever was compiled or loaded before it (sphnb.jit).
 
-numba links a copy of every callee into each caller, and the process used to bind a call to
-the first definition of that symbol it had loaded: the callee's own copy where the callee had
-been compiled here first, the caller's copy where the caller came from the cache. With
-fast-math reassociation the two round differently (the coarse splash's continuity pass: 6 173
-of 10 401 density rates differed in the last bits). sphnb gives each caller's copies internal
-linkage, so every call binds inside its caller.
+numba links a copy of every callee into each caller, and a process binds a call to the first
+definition of that symbol it has loaded: the callee's own copy where the callee was compiled
+here first, the caller's copy where the caller came from the cache. With fast-math
+reassociation the two round differently (the coarse splash's continuity pass: 6 173 of 10 401
+density rates differ in the last bits). sphnb gives each caller's copies internal linkage, so
+every call binds inside its caller.
 """
 import os
 import subprocess
@@ -47,7 +47,7 @@ def test_a_pass_binds_to_its_own_copy_of_its_block_function(tmp_path):
     """A pass's parallel loop calls its block function (sphnb.loops), which numba compiles as a
     library of its own: the pass's module defines its copy of it as an internal function, so no
     other library's copy can serve the call. The module that other callers link keeps numba's
-    weak copies, so inlining across libraries works as before."""
+    weak copies, so LLVM can still inline across libraries."""
     sim = Simulation.from_case(case_from("hydrostatic", "lattice.spacing=0.05"), out_dir=tmp_path)
     P, W = sim.state.particles, sim.state.work
     it = sim.integrator

@@ -17,9 +17,9 @@ LAPLACE = ("validation/laplace", "lattice.spacing=0.01")
 ])
 def test_a_droplet_starts_with_the_laplace_pressure_in_its_core(model, settings):
     """The core's mechanical pressure, the equation of state's plus the pair virial of the
-    particles actually placed, is sigma / R at t = 0 (within 1 % of sigma / R). Before, droplets
-    started at rho0, and the core's mechanical pressure was the virial alone: -121 sigma / R at
-    the default range, -32 sigma / R at R_range = 2h (0 for CSF)."""
+    particles actually placed, is sigma / R at t = 0 (within 1 % of sigma / R). Started at rho0,
+    the core's mechanical pressure would be the virial alone: -121 sigma / R at the default
+    range, -32 sigma / R at R_range = 2h (0 for CSF)."""
     case = case_from(*LAPLACE, f"physics.surface_tension_model={model}", *settings)
     scene = build_scene(case)
     fluid = scene.kind == FLUID

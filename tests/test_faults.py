@@ -1,4 +1,4 @@
-"""Stress and fault handling (issue 5): an energy-growth monitor stops unstable runs,
+"""Stress and fault handling: an energy-growth monitor stops unstable runs,
 file-system failures give one line and keep what was written, and no case file,
 however mangled, gets past the loader with anything but a clean error."""
 import errno

@@ -1,6 +1,5 @@
-"""sphnb as a user installs it: a wheel, not the source tree. `sphnb validate` used to find its
-cases through the source tree (Path(__file__).parent.parent / "configs") and crashed with a
-traceback after `pip install .`; the cases now ship as package data."""
+"""sphnb as a user installs it: a wheel, not the source tree. `sphnb validate` finds its cases
+as package data, not through the source tree (which a wheel does not have)."""
 import subprocess
 import sys
 from pathlib import Path

@@ -121,8 +121,8 @@ def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path):
     """One compiled call of many steps and one call per step give the same state, bit for bit.
 
     Every chunk boundary, resume and checkpoint cuts the time loop into calls; the step size
-    must come from the same code in every case. (Before the fix, the free-slip splash took
-    a step one ulp shorter at step 65 when the loop was cut there; so did the no-slip one.)"""
+    must come from the same code in every case (two inlined copies of the step-size check can
+    round the step one ulp apart: the free-slip splash, cut at step 65)."""
     case = case_from("splash", *COARSE_SPLASH, "output.times=[]")
     whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
     for sim in (whole, cut):
@@ -139,7 +139,7 @@ def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path, c0
     """A far too low sound speed: at c0 = 1.5 m/s the hydrostatic pool is already beyond the
     density bound at the first step, before any checkpoint; at c0 = 3 m/s the floor row is
     crushed past 1.5 rho0 after the checkpoints at 0.1 ... 0.5 s (measured: t = 0.583 s; with
-    free-slip walls and the kernel correction, c0 = 5 m/s no longer fails). The message names
+    free-slip walls and the kernel correction c0 = 5 m/s holds). The message names
     the last good checkpoint exactly when one was written, and it loads."""
     case = case_from("splash", *COARSE_SPLASH, f"physics.c0={c0}", "output.checkpoint_interval=0.1",
                      "output.times=[]")
@@ -185,9 +185,9 @@ def test_repulsive_boundary_particles_hold_the_fluid(tmp_path):
 
 def test_a_fluid_at_rest_under_pressure_is_not_stopped_by_the_energy_monitor(tmp_path):
     """A periodic box at rest at a uniform 10 kPa, no gravity: nothing moves, and the energy
-    monitor must not stop it. A fluid at rest has no driving energy, and before the monitor's
-    round-off floor it stopped such a box over 1e-12 J/m (configs/validation/pressurised_box.toml
-    at step 291). Nudged, the limited scheme used here does not keep it at rest (docs/stability.md,
+    monitor must not stop it. A fluid at rest has no driving energy: without the monitor's
+    round-off floor 1e-12 J/m of round-off would stop such a box (configs/validation/
+    pressurised_box.toml at step 291). Nudged, the limited scheme used here does not keep it at rest (docs/stability.md,
     `benchmarks/stability.py still`; the default one does: tests/test_riemann.py). The Taylor-Green
     case with no vortex, with the coarse Taylor-Green test's scheme and no declumping, gives the
     box with a feature set the suite compiles anyway."""

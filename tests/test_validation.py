@@ -32,7 +32,7 @@ def test_hydrostatic_tank_coarse(tmp_path):
 def test_dam_break_front_against_martin_moyce_coarse(tmp_path):
     """a/dx = 20 with free-slip walls, the default scheme: the front runs ahead of the experiment
     (RMS 10.2 % of the data range, bias +0.25 a), and delayed by T = 0.22 (24 ms, the gate) it fits
-    the data to 1.3 %; the residual column height RMS is 0.013 (0.063 with the old no-slip walls).
+    the data to 1.3 %; the residual column height RMS is 0.013 (0.063 with no-slip walls).
     Declumping keeps every fluid pair at least 0.67 dx apart (0.31 dx without it)."""
     m = coarse("dam_break", "riemann-reconstructed", tmp_path)
     assert m["front_rms_relative_delayed"] < 0.016
@@ -137,16 +137,15 @@ def test_dam_break_target_classic(tmp_path):
 
 @pytest.mark.slow
 def test_laplace_target_csf(tmp_path):
-    """R/dx = 15, CSF, against the flat slab over the second half of 2 s: measured sigma error
-    0.55 % (issue 12's target 2 %; 3.2 % at R/dx = 30 and 10.9 % at 60 are not met)."""
+    """R/dx = 15, CSF, against the flat slab over the second half of 2 s: the sigma error within
+    2 % (docs/validation.md gives 1.3, 3.5 and 9.3 % at R/dx = 15, 30 and 60)."""
     assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.02
 
 
 @pytest.mark.slow
 def test_taylor_green_target_at_100_squared(tmp_path):
-    """100 x 100: measured decay error at t = 2 of 0.69 % (the default, reconstructed), 0.79 %
-    (limited, kernel correction on; 0.04 % before it) and 3.2 % (classic); the issue's bound for
-    the default is 2 %."""
+    """100 x 100: the decay error at t = 2 within 2 % for the default (reconstructed) and the
+    limited scheme, 5 % for the classic one (docs/validation.md: 0.67, 3.06 and 3.2 %)."""
     m = at("taylor_green", "riemann-reconstructed", "dx=0.01", tmp_path)
     assert m["decay_error_t2"] < 0.02 and m["l1_error_t2"] < 0.02
     m = at("taylor_green", "riemann-limited", "dx=0.01", tmp_path / "l")

@@ -85,7 +85,7 @@ def unit_potential(r, range_r):
 
 
 def _norms(d):
-    """|d| per row (np.hypot in 2-D, as before 3-D existed, so 2-D sums keep their last bit)."""
+    """|d| per row (np.hypot in 2-D, whose rounding the 2-D lattice sums were calibrated with)."""
     return np.hypot(d[:, 0], d[:, 1]) if d.shape[1] == 2 else np.linalg.norm(d, axis=1)
 
 
