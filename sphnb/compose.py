@@ -192,6 +192,9 @@ class _Layout:
     def initial(self, code, depth=1):
         """The channels at the start of a particle's sums: zeros, and each term's `start`."""
         self.zero_all(code, depth=depth)
+        self.starts(code, depth)
+
+    def starts(self, code, depth=1):
         for t in self.spec.terms:
             if t.start is not None:
                 code.add(f"{_targets([self.channel(c) for c in t.sums])} = {code.ref(t.start, 'start')}(own, prm)",
@@ -361,9 +364,11 @@ def once_parts(spec, dim, features, outputs):
     names = {**L.names, "select": spec.select, "rest": _rest(spec, L)}
 
     code = _Code("zero", "i, S, prm, out", names)
-    if any(t.start is not None for t in spec.terms):
-        code.add("own = make_own(i, S, prm)")
-    L.initial(code)
+    L.zero_all(code)
+    if any(t.start is not None for t in spec.terms):  # a term's own share, for the rows it sums for
+        code.add("if select(i, S, prm):")
+        code.add("own = make_own(i, S, prm)", 2)
+        L.starts(code, depth=2)
     L.store(code, homes, add=False)
     zero = code.compile()
 

@@ -41,9 +41,10 @@ import numpy as np
 
 from .grid import SIDE, cell_index, make_sorter, wrap_into_period
 from .jit import disk_cached
-from .loops import LISTS, parallel_jit
+from .loops import parallel_jit
 from .options import FLUID, KINDS, REMOVED, WallModel
 from .passes import Fields
+from .state import LISTS
 from .physics.eos import C0, material_lookup, tait_pressure, tait_sound_speed
 from .physics.timestep import acoustic_limit, force_limit
 from .vec import add, load, norm2, take

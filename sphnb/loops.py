@@ -53,8 +53,6 @@ from .jit import FASTMATH
 from .options import FLUID
 from .vec import load, norm2, sub, wrap_separation
 
-# scratch lists per thread: the neighbour list and the shorter list of the second sweep
-LISTS = 2
 # particles per call of a pass's compiled block function
 BLOCK = 32
 

@@ -15,7 +15,7 @@ import numpy as np
 
 from . import __version__
 from .case import parse_case
-from .compiled import compiled_integrator, mark_compiled
+from .compiled import compiled_integrator, is_compiled, mark_compiled
 from .diagnostics import bulk_diagnostics, energy_budget, free_surface_flag
 from .features import case_materials, features_for
 from .integrate import REACHED_STOP, REPORT
@@ -128,7 +128,6 @@ class Simulation:
     @property
     def compiled(self):
         """numba's disk cache holds this run's code (sphnb.compiled)."""
-        from .compiled import is_compiled
         return is_compiled(self.features)
 
     @property

@@ -11,8 +11,11 @@ import numba as nb
 import numpy as np
 
 from .grid import SIDE, block_schedule
-from .loops import LISTS
 from .options import FLUID
+
+
+# scratch lists per thread: the neighbour list and the shorter list of the second sweep (sphnb.loops)
+LISTS = 2
 
 
 class Particles(NamedTuple):

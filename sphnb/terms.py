@@ -97,7 +97,8 @@ class PassSpec(NamedTuple):
 
     `select(i, S, prm)` picks the particles (compiled); `present` the kinds a neighbour can
     have in this scene; `rest` what unselected rows get (LEAVE, FINISH_ZERO or a compiled
-    `(i, S, prm, out)`); `accepts(kind, colour_grad_j, prm)`, if given, the neighbours the pass takes,
+    `(i, S, prm, out)`; the each-pair-once form clears the outputs it sums in for every row
+    first, so there LEAVE leaves zeros); `accepts(kind, colour_grad_j, prm)`, if given, the neighbours the pass takes,
     tested on j's kind and colour gradient before the other pair quantities are loaded;
     `direct` walks the cells without listing the
     neighbours first (for a set with few wanted neighbours among many candidates: the dummy

@@ -271,8 +271,8 @@ def oscillation_metrics(path, case):
     out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist()}
     fit = fit_damped_oscillation(ts, ss, 2.0 * math.pi / theory)
     out.update(fit)
-    out["periods_recorded"] = float((ts[-1] - ts[0]) / fit["period"]) if fit["period"] > 0 else 0.0
-    if fit["fit_r2"] >= OSCILLATION_MIN_R2 and out["periods_recorded"] >= OSCILLATION_MIN_PERIODS:
+    out["periods_recorded"] = periods_recorded(fit, ts[-1] - ts[0])
+    if is_oscillation(fit, ts[-1] - ts[0]):
         out["period_error"] = abs(fit["period"] / theory - 1.0)
     else:  # noise or a drift, not a mode-2 oscillation: no period to compare
         out["period_error"] = math.inf
@@ -320,6 +320,16 @@ def elliptical_drop_metrics(path, case):
 OSCILLATION_MIN_R2 = 0.9
 # ... and when the record holds at least this many fitted periods (a slow drift fits too)
 OSCILLATION_MIN_PERIODS = 1.5
+
+
+def periods_recorded(fit, duration):
+    return float(duration / fit["period"]) if fit["period"] > 0 else 0.0
+
+
+def is_oscillation(fit, duration):
+    """Whether a fit_damped_oscillation result over a record of `duration` is an oscillation:
+    it explains the signal and the record holds enough of its periods."""
+    return fit["fit_r2"] >= OSCILLATION_MIN_R2 and periods_recorded(fit, duration) >= OSCILLATION_MIN_PERIODS
 
 
 def fit_damped_oscillation(t, s, omega_guess):

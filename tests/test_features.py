@@ -43,6 +43,21 @@ def _pair_setup(tmp_path, overrides, config):
     return sim, S, i, j
 
 
+def _one_pair(begin, pair):
+    """A compiled call of a pass's pair function (gather or each-pair-once form) for the 2-D pair i, j."""
+    @nb.njit
+    def one_pair(i, j, S, prm):
+        d = (S.x[i, 0] - S.x[j, 0], S.x[i, 1] - S.x[j, 1])
+        mine, acc = begin(i, S, prm)
+        return pair(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
+
+    return one_pair
+
+
+def _ir(f):
+    return f.inspect_llvm(f.signatures[0])
+
+
 def compiled_pair(tmp_path, *overrides, config="splash", name="fluid_rates"):
     """(IR of the pair terms, IR of the short-range sweep or "", the pair's sums by channel) of a
     gather pass for one fluid particle and its nearest fluid neighbour (of the coarse splash by
@@ -51,45 +66,23 @@ def compiled_pair(tmp_path, *overrides, config="splash", name="fluid_rates"):
     passes = make_passes(features_for(sim.case), cache=False)
     parts = passes.parts[name]
     channels = [c.name for c in passes.specs[GATHER_SPECS[name]].channels]
-    begin, pair = parts.begin, parts.pair
-
-    @nb.njit
-    def one_pair(i, j, S, prm):
-        d = (S.x[i, 0] - S.x[j, 0], S.x[i, 1] - S.x[j, 1])
-        mine, acc = begin(i, S, prm)
-        return pair(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
-
+    one_pair = _one_pair(parts.begin, parts.pair)
     sums = dict(zip(channels, one_pair(i, j, S, sim.prm)))
-    ir = one_pair.inspect_llvm(one_pair.signatures[0])
     near_ir = ""
     if parts.near_pair is not None:
-        near_pair = parts.near_pair
-
-        @nb.njit
-        def one_near(i, j, S, prm):
-            d = (S.x[i, 0] - S.x[j, 0], S.x[i, 1] - S.x[j, 1])
-            mine, acc = begin(i, S, prm)
-            return near_pair(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
-
+        one_near = _one_pair(parts.begin, parts.near_pair)
         one_near(i, j, S, sim.prm)
-        near_ir = one_near.inspect_llvm(one_near.signatures[0])
-    return ir, near_ir, sums
+        near_ir = _ir(one_near)
+    return _ir(one_pair), near_ir, sums
 
 
 def compiled_once(tmp_path, *overrides, config="splash", name="continuity_once"):
     """(IR of the pair terms, the pair's (sums, share)) of an each-pair-once pass."""
     sim, S, i, j = _pair_setup(tmp_path, overrides, config)
     parts = make_passes(features_for(sim.case), cache=False).parts[name]
-    begin, terms = parts.begin, parts.terms
-
-    @nb.njit
-    def one_pair(i, j, S, prm):
-        d = (S.x[i, 0] - S.x[j, 0], S.x[i, 1] - S.x[j, 1])
-        mine, acc = begin(i, S, prm)
-        return terms(i, j, d, d[0] * d[0] + d[1] * d[1], S, prm, mine, acc)
-
+    one_pair = _one_pair(parts.begin, parts.terms)
     result = one_pair(i, j, S, sim.prm)
-    return one_pair.inspect_llvm(one_pair.signatures[0]), result
+    return _ir(one_pair), result
 
 
 @pytest.fixture(scope="module")

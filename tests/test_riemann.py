@@ -28,10 +28,19 @@ def test_equal_states_give_the_state(solver):
     assert p == pytest.approx(1234.0) and u == pytest.approx(0.7)
 
 
-@pytest.mark.parametrize("solver", SOLVERS)
-def test_approaching_pair_raises_pressure(solver):
-    p, _ = solver(1.0, -1.0, 500.0, 700.0)  # U_L - U_R > 0: approaching
-    assert p > 600.0
+@pytest.mark.parametrize("solver, expected", [
+    (acoustic, 600.0 + 0.5 * RHO * C * 2.0),  # p* = mean p + Z (U_L - U_R) / 2 for equal impedances
+    (limited, 600.0 + 0.5 * RHO * 6.0 * 2.0),  # beta = 3 (U_L - U_R) = 6 m/s < c
+])
+def test_approaching_pair_raises_pressure(solver, expected):
+    p, u = solver(1.0, -1.0, 500.0, 700.0)  # U_L - U_R > 0: approaching
+    assert p == pytest.approx(expected, rel=1e-14)
+    assert u == pytest.approx(-200.0 / (2 * RHO * C), rel=1e-14)  # the mean speed 0 plus the pressure jump's
+
+
+def test_the_limiter_caps_the_dissipation_at_the_acoustic_value():
+    p, _ = limited(30.0, -30.0, 500.0, 700.0)  # 3 (U_L - U_R) = 180 m/s > c: beta = c
+    assert p == pytest.approx(acoustic(30.0, -30.0, 500.0, 700.0)[0], rel=1e-14)
 
 
 def test_expanding_pair_limited_has_no_dissipation():

@@ -1,10 +1,9 @@
 """Short runs that assert physics: conservation, free fall, hydrostatics, resume, failure handling."""
-import math
-
 import numpy as np
 import pytest
 
 from sphnb.case import parse_case
+from sphnb.diagnostics import bulk_diagnostics
 from sphnb.options import FLUID
 from sphnb.output import list_frames, load_checkpoint, read_frame
 from sphnb.monitors import SimulationError
@@ -160,12 +159,20 @@ def test_unstable_run_stops_with_a_message_and_keeps_the_checkpoint(tmp_path, c0
 
 @pytest.mark.parametrize("config", sorted(p.stem for p in CONFIGS.glob("*.toml")))
 def test_every_shipped_config_runs(config, tmp_path):
-    case = case_from(config, "time.max_steps=5")
-    sim = run(case, tmp_path)
+    """Five steps of each shipped case from its equilibrium start: the fluid's mass is exact,
+    the total energy moves by less than 0.2 % (measured at most 0.08 %, the capillary splash's
+    surface energy) and the density extremes by less than 0.2 % of rho0 (measured 0.11 %)."""
+    sim = Simulation.from_case(case_from(config, "time.max_steps=5"), out_dir=tmp_path)
+    sim.initialise()
+    energy = sim.energies()["total_energy"]
+    start = bulk_diagnostics(sim.state.particles, sim.state.work.materials)
+    sim.run()
     assert sim.state.step == 5
     d = sim.diagnostics()
-    assert math.isfinite(d["total_energy"])
-    assert d["max_density_ratio"] < 1.05
+    assert d["mass"] == start["mass"]
+    assert abs(d["total_energy"] - energy) < 2e-3 * abs(energy)
+    assert abs(d["max_density_ratio"] - start["max_density_ratio"]) < 2e-3
+    assert abs(d["min_density_ratio"] - start["min_density_ratio"]) < 2e-3
 
 
 def test_repulsive_boundary_particles_hold_the_fluid(tmp_path):

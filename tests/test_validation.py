@@ -158,7 +158,8 @@ def test_oscillation_fit_recovers_a_damped_cosine_and_rejects_a_drift():
     """The mode-2 metric fits e^(-lambda t)(a cos wt + b sin wt) + c; zero crossings were
     fooled by lattice noise. A noisy damped cosine comes back to 0.5 %; a slow drift
     (less than 1.5 fitted periods) is not reported as an oscillation."""
-    from sphnb.validation import OSCILLATION_MIN_R2, fit_damped_oscillation
+    from sphnb.validation import OSCILLATION_MIN_PERIODS, OSCILLATION_MIN_R2, fit_damped_oscillation, \
+        is_oscillation, periods_recorded
 
     t = np.linspace(0.0, 3.0, 301)
     rng = np.random.default_rng(1)
@@ -166,9 +167,11 @@ def test_oscillation_fit_recovers_a_damped_cosine_and_rejects_a_drift():
     fit = fit_damped_oscillation(t, s, 2 * np.pi / 0.75)
     assert fit["period"] == pytest.approx(0.8, rel=0.005)
     assert fit["decay_rate"] == pytest.approx(0.3, abs=0.03)
-    assert fit["fit_r2"] > OSCILLATION_MIN_R2
+    assert fit["fit_r2"] > OSCILLATION_MIN_R2 and is_oscillation(fit, t[-1])
     drift = fit_damped_oscillation(t, 1e-3 * t ** 2, 2 * np.pi / 0.75)
-    assert (t[-1] / drift["period"] < 1.5) or drift["fit_r2"] < OSCILLATION_MIN_R2
+    assert not is_oscillation(drift, t[-1])
+    # both tests refuse it (measured: R^2 = 0.80, 1.16 periods)
+    assert drift["fit_r2"] < OSCILLATION_MIN_R2 and periods_recorded(drift, t[-1]) < OSCILLATION_MIN_PERIODS
 
 
 @pytest.mark.slow
