@@ -95,17 +95,27 @@ def _targets(names):
     return names[0] if len(names) == 1 else ", ".join(names)
 
 
+def carried_channels(spec):
+    """The channels of `spec` that its composed code carries, in the pass's order: those a term
+    of this feature set sums, reads or writes, or an output stores (the others stay out of
+    the compiled code)."""
+    used = {n for t in spec.terms for n in t.sums + t.reads + t.writes} | {o.channel for o in spec.outputs}
+    return tuple(c for c in spec.channels if c.name in used)
+
+
 class _Layout:
     """Channel indices, the along-gradient factors and the quantity builders of one pass."""
 
     def __init__(self, spec, dim, features, once=False):
         self.spec, self.dim = spec, dim
-        self.index = {c.name: k for k, c in enumerate(spec.channels)}
-        self.shape = {c.name: c.shape for c in spec.channels}
+        declared = {c.name for c in spec.channels}
         for t in spec.terms:
             for name in t.sums + t.reads + t.writes:
-                if name not in self.index:
+                if name not in declared:
                     raise ValueError(f"{spec.name}: term {t.name!r} uses channel {name!r}, which the pass lacks")
+        self.channels = carried_channels(spec)
+        self.index = {c.name: k for k, c in enumerate(self.channels)}
+        self.shape = {c.name: c.shape for c in self.channels}
         # one factor per channel with terms in the along-gradient form, flushed after the last
         along = [t.sums[0] for t in spec.terms if t.along_gradient]
         self.factor = {name: n for n, name in enumerate(dict.fromkeys(along))}
@@ -144,15 +154,14 @@ class _Layout:
         return "0.0" if shape in (SCALAR, FLAG) else "zeros(DIM)" if shape == VECTOR else "zero_matrix(DIM)"
 
     def all_channels(self, prefix="c"):
-        return ", ".join(f"{prefix}{k}" for k in range(len(self.spec.channels))) + ("," if len(self.spec.channels) == 1
-                                                                                     else "")
+        return ", ".join(f"{prefix}{k}" for k in range(len(self.channels))) + ("," if len(self.channels) == 1 else "")
 
     def unpack(self, code, tuple_name, prefix="c", depth=1):
-        for k in range(len(self.spec.channels)):
+        for k in range(len(self.channels)):
             code.add(f"{prefix}{k} = {tuple_name}[{k}]", depth)
 
     def zero_all(self, code, prefix="c", depth=1):
-        for c in self.spec.channels:
+        for c in self.channels:
             code.add(f"{prefix}{self.index[c.name]} = {self.zero_of(c.name)}", depth)
 
     def steps(self, code, terms, mirror, q="q", depth=1):
@@ -352,7 +361,7 @@ def once_parts(spec, dim, features, outputs):
     """The OnceParts of `spec` for the each-pair-once shell (sphnb.loops.pair_once_pass).
     `outputs` is the number of output arrays the caller passes before the scratch array."""
     L = _Layout(spec, dim, features, once=True)
-    summed = [c for c in spec.channels if any(c.name in t.sums for t in spec.terms if t.pair is not None)]
+    summed = [c for c in L.channels if any(c.name in t.sums for t in spec.terms if t.pair is not None)]
     homes, scratch = [], 0
     stored = {o.channel: o for o in spec.outputs if not o.add}
     for c in summed:

@@ -104,26 +104,36 @@ def _bind_linked_copies_locally():
     Here the linked copies become `internal` once their caller's module is optimised
     (optimisation still sees them as `linkonce_odr`, so the code is what numba makes anyway):
     every call binds to its caller's own copy, in every process, however the code was
-    obtained. The module other callers link stays as numba makes it."""
+    obtained. The module other callers link is numba's own form of this one, made only when a
+    caller first asks for it, so libraries nobody links cost no second copy."""
     finalize = CPUCodeLibrary._finalize_final_module
     if getattr(finalize, "sphnb_binds_locally", False):
         return
 
     def finalize_binding_locally(self):
-        module = self._final_module
-        if self._shared_module is None:  # what other callers link: numba's own form of this module
-            shared = module.clone()
-            for fn in shared.functions:
-                if not fn.is_declaration and fn.linkage == ll.Linkage.external:
-                    fn.linkage = "linkonce_odr"
-            self._shared_module = shared
-        for fn in module.functions:
+        linked = []
+        for fn in self._final_module.functions:
             if not fn.is_declaration and fn.linkage == ll.Linkage.linkonce_odr:
                 fn.linkage = "internal"
+                linked.append(fn.name)
+        self._sphnb_linked_copies = frozenset(linked)
         return finalize(self)
+
+    def module_for_linking(self):
+        """numba's linkable form of the module: its exported and its linked functions weak."""
+        self._ensure_finalized()
+        if self._shared_module is None:
+            shared = self._final_module.clone()
+            linked = getattr(self, "_sphnb_linked_copies", frozenset())
+            for fn in shared.functions:
+                if not fn.is_declaration and (fn.linkage == ll.Linkage.external or fn.name in linked):
+                    fn.linkage = "linkonce_odr"
+            self._shared_module = shared
+        return self._shared_module
 
     finalize_binding_locally.sphnb_binds_locally = True
     CPUCodeLibrary._finalize_final_module = finalize_binding_locally
+    CPUCodeLibrary._get_module_for_linking = module_for_linking
 
 
 _bind_linked_copies_locally()

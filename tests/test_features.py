@@ -13,9 +13,9 @@ import numba as nb
 import numpy as np
 import pytest
 
-from sphnb.features import features_for
+from sphnb.compose import carried_channels
+from sphnb.features import case_materials, features_for
 from sphnb.options import FLUID
-from sphnb.features import case_materials
 from sphnb.passes import Fields, make_passes
 from sphnb.physics.eos import tait_pressure, tait_sound_speed
 from sphnb.physics.pairwise import _COS_EVEN
@@ -65,7 +65,7 @@ def compiled_pair(tmp_path, *overrides, config="splash", name="fluid_rates"):
     sim, S, i, j = _pair_setup(tmp_path, overrides, config)
     passes = make_passes(features_for(sim.case), cache=False)
     parts = passes.parts[name]
-    channels = [c.name for c in passes.specs[GATHER_SPECS[name]].channels]
+    channels = [c.name for c in carried_channels(passes.specs[GATHER_SPECS[name]])]
     one_pair = _one_pair(parts.begin, parts.pair)
     sums = dict(zip(channels, one_pair(i, j, S, sim.prm)))
     near_ir = ""
@@ -115,8 +115,8 @@ def test_disabled_terms_shrink_the_pair_terms(splash_pair, tmp_path, override, t
     full, _, full_sums = splash_pair
     reduced, _, sums = compiled_pair(tmp_path, override)
     assert flops(reduced) < flops(full)
-    if term == "xsph":  # the XSPH sum stays zero, the momentum sum does not change
-        assert sums["xsph_sum"] == (0.0, 0.0) and full_sums["xsph_sum"] != (0.0, 0.0)
+    if term == "xsph":  # the XSPH sum is not carried at all, the momentum sum does not change
+        assert "xsph_sum" not in sums and full_sums["xsph_sum"] != (0.0, 0.0)
         assert sums["accel"] == full_sums["accel"]
     else:
         assert sums["accel"] != full_sums["accel"]
@@ -134,8 +134,8 @@ def test_shifting_on_grows_the_pair_terms(tmp_path):
     plain, _, sums = compiled_pair(tmp_path / "a", "physics.shifting=0", config="validation/taylor_green")
     shifted, _, shifted_sums = compiled_pair(tmp_path / "b", config="validation/taylor_green")
     assert flops(shifted) > flops(plain)
-    assert sums["shift_sum"] == (0.0, 0.0) and shifted_sums["shift_sum"] != (0.0, 0.0)
-    assert sums["near_surface"] == 0.0 and shifted_sums["near_surface"] == 1.0
+    assert "shift_sum" not in sums and shifted_sums["shift_sum"] != (0.0, 0.0)
+    assert "near_surface" not in sums and shifted_sums["near_surface"] == 1.0
 
 
 def test_density_diffusion_on_grows_the_continuity_pass(tmp_path):
