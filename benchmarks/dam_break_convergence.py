@@ -12,14 +12,13 @@ smallest distance between two fluid particles over every frame, and the RMS diff
 the front to the next coarser resolution (on the experiment's T points up to 3, relative to
 the data range), which must shrink for the front to converge. Prints a table, writes JSON.
 """
-import argparse
-import json
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from common import compare_successive, parser, print_table, write_json  # noqa: E402
 from sphnb.case import load_case, parse_case  # noqa: E402
 from sphnb.output import read_run_attrs  # noqa: E402
 from sphnb.solver import timed_run  # noqa: E402
@@ -29,7 +28,7 @@ A = 0.25  # the column width of the validation case (m)
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = parser(__doc__)
     ap.add_argument("--ratios", default="20,40,80,160")
     ap.add_argument("--out", default="runs/dam_break_convergence")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE")
@@ -55,27 +54,22 @@ def main():
             if status == "ok":
                 row.update(dam_break_metrics(sim.run_path, case))
             rows.append(row)
-    ok = [r for r in rows if r["status"] == "ok"]
-    for coarse, fine in zip(ok, ok[1:]):
-        fine["front_difference_to_coarser"] = front_difference(coarse, fine)[0]  # RMS / the data's range
-    print("| a/dx | front RMS / range | bias (x/a) | best delay (T) | RMS / range after it | column RMS (h/2a) "
-          "| min gap / dx | front difference to the coarser / range | steps | wall (s) |")
-    print("|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if r["status"] != "ok":
-            print(f"| {r['a_over_dx']} | {r['status'][:100]} |")
-            continue
-        diff = r.get("front_difference_to_coarser")
-        diff_text = "" if diff is None else f"{100 * diff:.2f} %"
-        steps = "" if r["steps"] is None else str(r["steps"])
-        wall = "" if r["wall_s"] is None else f"{r['wall_s']:.0f}"
-        print(f"| {r['a_over_dx']} | {100 * r['front_rms_relative']:.1f} % | {r['front_mean_bias']:+.3f} | "
-              f"{r['front_best_delay_T']:.3f} | {100 * r['front_rms_relative_delayed']:.2f} % | {r['height_rms']:.4f} | "
-              f"{r['min_gap_over_dx']:.2f} | {diff_text} | {steps} | {wall} |")
-    path = Path(a.json or out / "dam_break_convergence.json")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    path.write_text(json.dumps(rows, indent=1, default=float))
-    print(f"JSON: {path}")
+    # the RMS difference of the fronts over the data's range
+    compare_successive(rows, "front_difference_to_coarser", lambda coarse, fine: front_difference(coarse, fine)[0])
+    print_table(["a/dx", "front RMS / range", "bias (x/a)", "best delay (T)", "RMS / range after it",
+                 "column RMS (h/2a)", "min gap / dx", "front difference to the coarser / range", "steps", "wall (s)"],
+                [table_line(r) for r in rows])
+    write_json(a.json or out / "dam_break_convergence.json", rows)
+
+
+def table_line(r):
+    if r["status"] != "ok":
+        return [r["a_over_dx"], r["status"][:100]]
+    diff = r.get("front_difference_to_coarser")
+    return [r["a_over_dx"], f"{100 * r['front_rms_relative']:.1f} %", f"{r['front_mean_bias']:+.3f}",
+            f"{r['front_best_delay_T']:.3f}", f"{100 * r['front_rms_relative_delayed']:.2f} %", f"{r['height_rms']:.4f}",
+            f"{r['min_gap_over_dx']:.2f}", "" if diff is None else f"{100 * diff:.2f} %",
+            "" if r["steps"] is None else r["steps"], "" if r["wall_s"] is None else f"{r['wall_s']:.0f}"]
 
 
 if __name__ == "__main__":

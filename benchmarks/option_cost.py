@@ -8,8 +8,6 @@ Every variant is warmed to the same simulated time, then the variants take turns
 of them; the table gives each variant's best and median milliseconds per step and the ratio of
 its best to the first row's. Writes JSON (default benchmarks/results/option_cost.json).
 """
-import argparse
-import json
 import sys
 import tempfile
 import time
@@ -19,6 +17,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from common import parser, print_table, write_json  # noqa: E402
 
 from sphnb.case import load_case  # noqa: E402
 from sphnb.solver import Simulation  # noqa: E402
@@ -36,13 +36,8 @@ VARIANTS = [
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
-    ap.add_argument("--rounds", type=int, default=8)
-    ap.add_argument("--steps", type=int, default=40)
-    ap.add_argument("--warm", type=float, default=0.45, help="simulated time advanced before timing (s)")
+    ap = parser(__doc__, "option_cost", case="configs/splash.toml", rounds=8, steps=40, warm=0.45)
     ap.add_argument("--variants", default=None, help="rows of the variant list to time (default all; 0 first)")
-    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/option_cost.json"))
     a = ap.parse_args()
     variants = VARIANTS if a.variants is None else [VARIANTS[int(k)] for k in a.variants.split(",")]
     tmp = tempfile.TemporaryDirectory()
@@ -61,15 +56,12 @@ def main():
     base = min(times[variants[0][0]])
     rows = []
     print(f"{Path(a.case).name}, {sims[0][1].state.n} particles, {a.rounds} rounds of {a.steps} steps")
-    print("| variant | best ms/step | median ms/step | best / defaults |")
-    print("|---|---|---|---|")
     for label, _ in sims:
         best, med = min(times[label]), float(np.median(times[label]))
         rows.append({"variant": label, "best_ms": best, "median_ms": med, "ratio": best / base, "all_ms": times[label]})
-        print(f"| {label} | {best:.2f} | {med:.2f} | {best / base:.3f} |")
-    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.json).write_text(json.dumps({"case": a.case, "rounds": a.rounds, "steps": a.steps, "rows": rows}, indent=1))
-    print(f"JSON: {a.json}")
+    print_table(["variant", "best ms/step", "median ms/step", "best / defaults"],
+                [[r["variant"], f"{r['best_ms']:.2f}", f"{r['median_ms']:.2f}", f"{r['ratio']:.3f}"] for r in rows])
+    write_json(a.json, {"case": a.case, "rounds": a.rounds, "steps": a.steps, "rows": rows})
 
 
 if __name__ == "__main__":

@@ -20,7 +20,6 @@ reports, from the `impact` gauge (the free-surface height on the droplet's axis)
   the fluid area, the steps and the wall time.
 It prints a table and writes JSON (and the per-frame curves) to OUT/splash_convergence.json.
 """
-import argparse
 import json
 import math
 import sys
@@ -30,6 +29,8 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
+
+from common import compare_successive, parser, print_table, write_json  # noqa: E402
 
 from sphnb import references as ref  # noqa: E402
 from sphnb.case import load_case  # noqa: E402
@@ -104,8 +105,7 @@ def rms_between(a, b, t_from):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--case", default=str(ROOT / "configs" / "splash.toml"))
+    ap = parser(__doc__, case="configs/splash.toml")
     ap.add_argument("--spacings", default="0.028,0.02,0.014")
     ap.add_argument("--runs", help="comma-separated run files (one per spacing, in order) to analyse instead of running")
     ap.add_argument("--out", default="runs/splash_convergence")
@@ -133,25 +133,23 @@ def main():
             row.update(analyse(sim.run_path, case))
         rows.append(row)
         print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
-    ok = [r for r in rows if r["status"] == "ok"]
-    for coarse, fine in zip(ok, ok[1:]):
-        fine["crater_rms_to_previous"] = rms_between(fine, coarse, fine["t_contact"])
+    compare_successive(rows, "crater_rms_to_previous",
+                       lambda coarse, fine: rms_between(fine, coarse, fine["t_contact"]))
     print()
-    print("| spacing (m) | particles | steps | wall (s) | deepest crater (m) | at t - t_contact (s) | crater speed / (U/2) "
-          "| jet above level (m) | at (s) | crater curve RMS to the coarser (m) | min gap / dx | area drift |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
-    for r in rows:
-        if r["status"] != "ok":
-            print(f"| {r['spacing']:g} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['status'][:80]} |")
-            continue
-        prev = r.get("crater_rms_to_previous")
-        print(f"| {r['spacing']:g} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.0f} | {r['crater_depth_max']:.3f} | "
-              f"{r['crater_time']:.3f} | {r['crater_speed_over_half_impact']:.3f} | {r['jet_height']:.3f} | "
-              f"{r['jet_time']:.3f} | {'' if prev is None else f'{prev:.4f}'} | {r['min_gap_over_dx']:.3f} | "
-              f"{100 * r['area_drift_max']:.3f} % |")
-    out.mkdir(parents=True, exist_ok=True)
-    (out / "splash_convergence.json").write_text(json.dumps(rows, indent=1, default=float))
-    print(f"JSON: {out / 'splash_convergence.json'}")
+    print_table(["spacing (m)", "particles", "steps", "wall (s)", "deepest crater (m)", "at t - t_contact (s)",
+                 "crater speed / (U/2)", "jet above level (m)", "at (s)", "crater curve RMS to the coarser (m)",
+                 "min gap / dx", "area drift"], [table_line(r) for r in rows])
+    write_json(out / "splash_convergence.json", rows)
+
+
+def table_line(r):
+    run = [f"{r['spacing']:g}", r["n_particles"], r["steps"], f"{r['wall_s']:.0f}"]
+    if r["status"] != "ok":
+        return run + [r["status"][:80]]
+    prev = r.get("crater_rms_to_previous")
+    return run + [f"{r['crater_depth_max']:.3f}", f"{r['crater_time']:.3f}", f"{r['crater_speed_over_half_impact']:.3f}",
+                  f"{r['jet_height']:.3f}", f"{r['jet_time']:.3f}", "" if prev is None else f"{prev:.4f}",
+                  f"{r['min_gap_over_dx']:.3f}", f"{100 * r['area_drift_max']:.3f} %"]
 
 
 if __name__ == "__main__":

@@ -11,8 +11,6 @@ passive wait policy makes them sleep at once, GOMP_SPINCOUNT after that many spi
 (libgomp's default is 300000 without OMP_WAIT_POLICY). sphnb sets GOMP_SPINCOUNT=3000
 unless the user set either (sphnb/__init__.py). Prints a table and writes JSON.
 """
-import argparse
-import json
 import os
 import subprocess
 import sys
@@ -22,6 +20,8 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
+
+from common import parser, print_table, write_json  # noqa: E402
 
 SNIPPET = """
 import sys, time, tempfile
@@ -78,14 +78,10 @@ def measure(case, warm, steps, env_extra, contended):
 
 
 def main():
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--case", default=str(ROOT / "configs/splash.toml"))
-    ap.add_argument("--warm", type=float, default=0.45)
-    ap.add_argument("--steps", type=int, default=400)
+    ap = parser(__doc__, "threading_layers", case="configs/splash.toml", warm=0.45, steps=400)
     ap.add_argument("--repeat", type=int, default=3, help="runs per variant and load; the median is reported")
     ap.add_argument("--variants", default="", help="only the variants whose names contain one of these "
                                                    "'|'-separated texts, e.g. 'SPINCOUNT=3000|workqueue'")
-    ap.add_argument("--json", default=str(ROOT / "benchmarks/results/threading_layers.json"))
     a = ap.parse_args()
     rows = []
     wanted = [w for w in a.variants.split("|") if w]
@@ -102,14 +98,10 @@ def main():
     print(f"case {a.case}, 2 threads, {a.steps} steps after t = {a.warm} s, median of {a.repeat} runs; "
           "contended = one busy-loop process alongside")
     print()
-    print("| variant | layer | idle (ms/step) | contended (ms/step) | contended / idle |")
-    print("|---|---|---|---|---|")
-    for r in rows:
-        print(f"| {r['variant']} | {r['layer']} | {r['idle_ms_per_step']:.2f} | {r['contended_ms_per_step']:.2f} | "
-              f"{r['contended_ms_per_step'] / r['idle_ms_per_step']:.1f}x |")
-    Path(a.json).parent.mkdir(parents=True, exist_ok=True)
-    Path(a.json).write_text(json.dumps({"case": a.case, "steps": a.steps, "rows": rows}, indent=2))
-    print(f"JSON: {a.json}")
+    print_table(["variant", "layer", "idle (ms/step)", "contended (ms/step)", "contended / idle"],
+                [[r["variant"], r["layer"], f"{r['idle_ms_per_step']:.2f}", f"{r['contended_ms_per_step']:.2f}",
+                  f"{r['contended_ms_per_step'] / r['idle_ms_per_step']:.1f}x"] for r in rows])
+    write_json(a.json, {"case": a.case, "steps": a.steps, "rows": rows}, indent=2)
 
 
 if __name__ == "__main__":

@@ -186,6 +186,13 @@ class _Table:
     def spec(self, name: str) -> Key:
         return self.keys[name]
 
+    def build(self, cls, **given):
+        """An instance of the dataclass ``cls``: the fields in ``given`` as given, every other
+        field read from the key of its name."""
+        values = {f.name: given[f.name] if f.name in given else self.read(f.name)
+                  for f in dataclasses.fields(cls) if f.init}
+        return cls(**values)
+
     def read(self, name: str) -> Any:
         """The checked value of ``name``, or its schema default where it is absent (None
         for a derived default, which the caller computes)."""
@@ -961,18 +968,7 @@ def _read_tank(t: _Table) -> Tank:
         t.fail(f"tank.depth = {depth!r}: a 2-D case has no depth (set case.dimension = 3 for a box tank)")
     if t.dim == 3 and depth is None:
         t.fail("missing required key tank.depth: a 3-D tank is [0, width] x [0, depth] x [0, height]")
-    return Tank(
-        depth=depth or 0.0,
-        width=t.read("width"),
-        height=t.read("height"),
-        wall=t.read("wall"),
-        layers=t.read("layers"),
-        repulsive_spacing=t.read("repulsive_spacing"),
-        repulsive_strength=t.read("repulsive_strength"),
-        periodic=t.read("periodic"),
-        free_slip=t.read("free_slip"),
-        outflow=t.read("outflow"),
-    )
+    return t.build(Tank, depth=depth or 0.0)
 
 
 def _read_lattice(t: _Table) -> Lattice:
@@ -1036,24 +1032,11 @@ def _read_fluid(t: _Table) -> FluidBlock:
             )
     if t.dim == 3 and t.read("velocity_field") == VelocityField.TAYLOR_GREEN:
         t.fail(f"{t.key('velocity_field')} = 'taylor-green' is a 2-D field: a 3-D block takes 'uniform' or 'linear'")
-    return FluidBlock(
-        lower=lower,
-        upper=upper,
-        velocity=t.read("velocity"),
-        hydrostatic=t.read("hydrostatic"),
-        velocity_field=t.read("velocity_field"),
-        amplitude=t.read("amplitude"),
-        velocity_gradient=t.read("velocity_gradient"),
-    )
+    return t.build(FluidBlock, lower=lower, upper=upper)
 
 
 def _read_droplet(t: _Table) -> Droplet:
-    return Droplet(
-        centre=t.read("centre"),
-        radius=t.read("radius"),
-        velocity=t.read("velocity"),
-        velocity_gradient=t.read("velocity_gradient"),
-    )
+    return t.build(Droplet)
 
 
 def _probe_name(t: _Table) -> str:
@@ -1093,33 +1076,11 @@ def _read_gauge(t: _Table, tank: Tank) -> Gauge:
 def _read_physics(t: _Table) -> Physics:
     """Read ``[physics]``; an automatic ``c0`` is left as NaN for the caller to resolve."""
     c0 = t.read("c0")
-    return Physics(
-        rho0=t.read("rho0"),
-        gamma=t.read("gamma"),
-        c0=math.nan if c0 is None else c0,
-        c0_auto=c0 is None,
-        gravity=t.read("gravity"),
-        scheme=t.read("scheme"),
-        alpha=t.read("alpha"),
-        beta=t.read("beta"),
-        viscosity=t.read("viscosity"),
-        xsph=t.read("xsph"),
-        shepard_interval=t.read("shepard_interval"),
-        surface_tension=t.read("surface_tension"),
-        surface_tension_range=t.read("surface_tension_range"),
-        surface_tension_calibration=t.read("surface_tension_calibration"),
-        surface_tension_model=t.read("surface_tension_model"),
-        background_pressure=t.read("background_pressure"),
-        shifting=t.read("shifting"),
-        density_diffusion=t.read("density_diffusion"),
-        declumping=t.read("declumping"),
-        kernel_correction=t.read("kernel_correction"),
-    )
+    return t.build(Physics, c0=math.nan if c0 is None else c0, c0_auto=c0 is None)
 
 
 def _read_time(t: _Table) -> Time:
-    return Time(end=t.read("end"), cfl=t.read("cfl"), dt=t.read("dt"), max_steps=t.read("max_steps"),
-                integrator=t.read("integrator"))
+    return t.build(Time)
 
 
 def _read_output(t: _Table, name: str, time: Time) -> Output:

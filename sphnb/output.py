@@ -491,12 +491,7 @@ class RunFile:
                 if name in frames_group:  # left over from a session that could not clean up
                     del frames_group[name]
                 group = frames_group.create_group(name)
-                group.attrs["t"] = t
-                group.attrs["step"] = step
-                for key, value in frame_attrs.items():
-                    group.attrs[key] = value
-                for key, arr in data.items():
-                    group.create_dataset(key, data=arr)
+                _write_group(group, {"t": t, "step": step, **frame_attrs}, data)
                 h5file.flush()
             except Exception as exc:
                 # roll back in this same session, so the file is closed without the frame
@@ -787,6 +782,14 @@ def _checkpoint_arrays(arrays: dict, path: Path) -> dict:
     return result
 
 
+def _write_group(group, attrs: dict, arrays: dict) -> None:
+    """Attributes and one dataset per array into an HDF5 group (or file)."""
+    for key, value in attrs.items():
+        group.attrs[key] = value
+    for key, arr in arrays.items():
+        group.create_dataset(key, data=arr)
+
+
 def _fsync_path(path: Path, *, directory: bool = False) -> None:
     flags = os.O_RDONLY | (getattr(os, "O_DIRECTORY", 0) if directory else 0)
     fd = os.open(path, flags)
@@ -814,13 +817,8 @@ def save_checkpoint(path, arrays: dict, attrs: dict) -> None:
     tmp = path.with_name(f"{path.name}.tmp-{os.getpid()}")
     try:
         with h5py.File(tmp, "w") as h5file:
-            h5file.attrs["format"] = CHECKPOINT_FORMAT
-            h5file.attrs["format_version"] = CHECKPOINT_FORMAT_VERSION
-            for key, value in meta.items():
-                h5file.attrs[key] = value
-            for name, arr in data.items():
-                h5file.create_dataset(name, data=arr)
-            h5file.attrs["sha256"] = digest
+            _write_group(h5file, {"format": CHECKPOINT_FORMAT, "format_version": CHECKPOINT_FORMAT_VERSION,
+                                  **meta, "sha256": digest}, data)
         _fsync_path(tmp)
         os.replace(tmp, path)
         if os.name == "posix":

@@ -1,0 +1,43 @@
+"""What the benchmark scripts share: the command line, the markdown table, the JSON record."""
+import argparse
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def parser(doc, json_name=None, case=None, **numbers):
+    """An argument parser with the script's docstring as its help; `case` and `json_name` add
+    --case and --json with those defaults (the JSON under benchmarks/results/), each keyword
+    of `numbers` a numeric option of that default (warm=0.45 gives --warm, a float)."""
+    ap = argparse.ArgumentParser(description=doc, formatter_class=argparse.RawDescriptionHelpFormatter)
+    if case is not None:
+        ap.add_argument("--case", default=str(ROOT / case))
+    for name, default in numbers.items():
+        ap.add_argument(f"--{name}", type=type(default), default=default)
+    if json_name is not None:
+        ap.add_argument("--json", default=str(ROOT / "benchmarks/results" / f"{json_name}.json"))
+    return ap
+
+
+def print_table(header, lines):
+    """A markdown table: the header's cells, then one list of cells per line."""
+    print("| " + " | ".join(header) + " |")
+    print("|" + "---|" * len(header))
+    for cells in lines:
+        print("| " + " | ".join(str(c) for c in cells) + " |")
+
+
+def compare_successive(rows, key, difference):
+    """rows[k][key] = difference(coarser, finer) for each run that finished after another that
+    did (rows coarsest first)."""
+    ok = [r for r in rows if r["status"] == "ok"]
+    for coarse, fine in zip(ok, ok[1:]):
+        fine[key] = difference(coarse, fine)
+
+
+def write_json(path, content, indent=1):
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps(content, indent=indent, default=float))
+    print(f"JSON: {path}")
