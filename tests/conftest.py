@@ -17,6 +17,31 @@ def case_from(name, *overrides):
     return load_case(CONFIGS / f"{name}.toml", overrides=list(overrides))
 
 
+# the tests' usual lattice
+SQUARE_LATTICE = {"kind": "square", "spacing": 0.02}
+
+
+def _toml_value(value):
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return f'"{value}"'
+    if isinstance(value, (list, tuple)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def case_text(name, **sections):
+    """The text of a case file named `name`: one dict of keys per section, a list of dicts for
+    the [[fluid]] and [[droplet]] arrays of tables."""
+    lines = ["[case]", f'name = "{name}"']
+    for section, content in sections.items():
+        for table in content if isinstance(content, list) else [content]:
+            lines.append(f"[[{section}]]" if isinstance(content, list) else f"[{section}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in table.items()]
+    return "\n".join(lines) + "\n"
+
+
 @pytest.fixture
 def coarse_splash():
     return case_from("splash", *COARSE_SPLASH)
@@ -48,6 +73,19 @@ def assert_momentum_conserved(sim, seed, jitter, advance):
     fluid = s.kind == FLUID
     p1 = np.sum(s.m[fluid][:, None] * s.v[fluid], axis=0)
     assert np.allclose(p1, p0, rtol=0, atol=1e-12 * np.sum(s.m[fluid] * np.abs(s.v[fluid]).sum(1)))
+
+
+def whole_and_cut(case, tmp_path, t_end, steps_per_call):
+    """The same run to `t_end` in one call of the time loop and in calls of `steps_per_call` steps."""
+    from sphnb.solver import Simulation
+
+    whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
+    for sim in (whole, cut):
+        sim.initialise()
+    whole.advance(t_end, 10 ** 7)
+    while cut.state.t < t_end - 1e-12:
+        cut.advance(t_end, steps_per_call)
+    return whole, cut
 
 
 def same_state(a, b):

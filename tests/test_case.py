@@ -149,9 +149,29 @@ def test_c0_explicit_and_dam_break(splash_text):
     assert dam.reference_speed == pytest.approx(2.0 * math.sqrt(9.81))
 
 
-def test_c0_auto_without_gravity_or_motion(splash_text):
-    raises(splash_text, r"physics\.c0: cannot derive c0 automatically.*set physics\.c0",
-           overrides=["physics.gravity=[0, 0]"])
+# (what is set, the refusal it gets): one-key changes the splash refuses
+REFUSED_OVERRIDES = {
+    "c0_auto_without_gravity_or_motion": (["physics.gravity=[0, 0]"],
+        r"physics\.c0: cannot derive c0 automatically.*set physics\.c0"),
+    "h_ratio_out_of_range": (["smoothing.h=0.1"],
+        r"smoothing\.h = 0\.1 gives h / nearest spacing = 7\.07.*allowed 0\.8 to 3"),
+    "droplet_outside_tank": (["droplet.0.centre=[1.0, 1.88]"],
+        r"droplet\[0\] lies partly outside the tank: its top y .*= 2\.04 exceeds tank\.height"),
+    "kernel_support_too_large": (["lattice.spacing=0.2", "smoothing.ratio=2.0", "droplet.0.radius=0.2",
+                                  "tank.height=1.8", "tank.width=0.9", "fluid.0.upper=[0.9, 1.0]",
+                                  "droplet.0.centre=[0.45, 1.5]"],
+        r"kernel support 2h = .* is not smaller than half the smaller tank side"),
+    "output_times_unsorted": (["output.times=[1.0, 0.5]"],
+        r"output\.times\[1\] = 0\.5 is not after output\.times\[0\] = 1\.0: .*strictly increasing"),
+    "output_times_after_end": (["output.times=[1.0, 4.0]"],
+        r"output\.times\[1\] = 4\.0 is after time\.end = 3\.5"),
+}
+
+
+@pytest.mark.parametrize("name", REFUSED_OVERRIDES)
+def test_a_refused_override(splash_text, name):
+    overrides, pattern = REFUSED_OVERRIDES[name]
+    raises(splash_text, pattern, overrides=overrides)
 
 
 def test_round_trip(splash_text):
@@ -295,16 +315,6 @@ def test_both_h_and_ratio(splash_text):
            r"smoothing: give either smoothing\.h or smoothing\.ratio, not both")
 
 
-def test_h_ratio_out_of_range(splash_text):
-    raises(splash_text, r"smoothing\.h = 0\.1 gives h / nearest spacing = 7\.07.*allowed 0\.8 to 3",
-           overrides=["smoothing.h=0.1"])
-
-
-def test_droplet_outside_tank(splash_text):
-    raises(splash_text, r"droplet\[0\] lies partly outside the tank: its top y .*= 2\.04 exceeds tank\.height",
-           overrides=["droplet.0.centre=[1.0, 1.88]"])
-
-
 def test_droplet_overlapping_fluid(splash_text):
     message = raises(splash_text, r"droplet\[0\] overlaps fluid\[0\]",
                      overrides=["droplet.0.centre=[1.0, 1.11]"])
@@ -332,23 +342,6 @@ def test_no_fluid(splash_text):
     text = replace(splash_text, "[[fluid]]\nlower = [0.0, 0.0]\nupper = [2.0, 1.0]\n", "")
     text = replace(text, "[[droplet]]\ncentre = [1.0, 1.84]\nradius = 0.16\n", "")
     raises(text, r"the case has no fluid: add a \[\[fluid\]\] block or a \[\[droplet\]\]")
-
-
-def test_kernel_support_too_large(splash_text):
-    raises(splash_text, r"kernel support 2h = .* is not smaller than half the smaller tank side",
-           overrides=["lattice.spacing=0.2", "smoothing.ratio=2.0", "droplet.0.radius=0.2",
-                      "tank.height=1.8", "tank.width=0.9",
-                      "fluid.0.upper=[0.9, 1.0]", "droplet.0.centre=[0.45, 1.5]"])
-
-
-def test_output_times_unsorted(splash_text):
-    raises(splash_text, r"output\.times\[1\] = 0\.5 is not after output\.times\[0\] = 1\.0: .*strictly increasing",
-           overrides=["output.times=[1.0, 0.5]"])
-
-
-def test_output_times_after_end(splash_text):
-    raises(splash_text, r"output\.times\[1\] = 4\.0 is after time\.end = 3\.5",
-           overrides=["output.times=[1.0, 4.0]"])
 
 
 def test_dimension_3_needs_a_depth_and_three_entries(splash_text):

@@ -6,18 +6,16 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from sphnb.cli import main
-import numpy as np
-
-from sphnb.options import FLUID, REMOVED
 from sphnb.case import parse_case
+from sphnb.cli import main
+from sphnb.options import FLUID, REMOVED
 from sphnb.output import list_frames, load_checkpoint, read_frame
-from sphnb.solver import Simulation
 
-from conftest import COARSE_SPLASH, CONFIGS, same_state
+from conftest import COARSE_SPLASH, CONFIGS, SQUARE_LATTICE, case_text, same_state, whole_and_cut
 
 SPLASH = str(CONFIGS / "splash.toml")
 CAPILLARY_SPLASH = str(CONFIGS / "capillary_splash.toml")
@@ -196,44 +194,23 @@ def test_sigint_and_sigkill_then_resume_match_an_uninterrupted_run(tmp_path):
     assert same_state(state, reference)
 
 
-THROWN = """
-[case]
-name = "thrown"
-[tank]
-width = 1.0
-height = 0.4
-outflow = "{outflow}"
-[lattice]
-kind = "square"
-spacing = 0.02
-[smoothing]
-ratio = 1.3
-[[fluid]]
-lower = [0.0, 0.0]
-upper = [1.0, 0.2]
-[[droplet]]
-centre = [0.85, 0.32]
-radius = 0.05
-velocity = [2.0, 2.0]
-[physics]
-c0 = 20.0
-[time]
-end = 0.15
-[output]
-interval = 0.05
-energy = true
-"""
+def thrown(outflow):
+    """A drop thrown at 2.8 m/s towards the right wall of a shallow pool."""
+    return case_text("thrown", tank={"width": 1.0, "height": 0.4, "outflow": outflow}, lattice=SQUARE_LATTICE,
+                     smoothing={"ratio": 1.3}, fluid=[{"lower": [0.0, 0.0], "upper": [1.0, 0.2]}],
+                     droplet=[{"centre": [0.85, 0.32], "radius": 0.05, "velocity": [2.0, 2.0]}],
+                     physics={"c0": 20.0}, time={"end": 0.15}, output={"interval": 0.05, "energy": True})
 
 
 def test_outflow_stop_names_the_particle_and_remove_goes_on(tmp_path):
     """A droplet thrown over the right wall: `stop` ends the run with exit 3 and a message that
     names the particle and the option; `remove` takes it out, keeps every other particle,
     and accounts for the mass that left in each frame and in the final message."""
-    stop = invoke("run", write(tmp_path, THROWN.format(outflow="stop")), "--out", tmp_path / "stop", "--quiet")
+    stop = invoke("run", write(tmp_path, thrown("stop")), "--out", tmp_path / "stop", "--quiet")
     assert_one_line_error(stop, 3, "left the domain", "fluid particle id", 'tank.outflow = "remove"')
 
     out = tmp_path / "remove"
-    r = invoke("run", write(tmp_path, THROWN.format(outflow="remove"), "remove.toml"), "--out", out)
+    r = invoke("run", write(tmp_path, thrown("remove"), "remove.toml"), "--out", out)
     assert r.exit_code == 0, r.output
     line = [l for l in r.output.splitlines() if l.startswith("finished")][0]
     frames = [read_frame(out / "thrown.h5", name) for name, _, _ in list_frames(out / "thrown.h5")]
@@ -254,13 +231,8 @@ def test_outflow_stop_names_the_particle_and_remove_goes_on(tmp_path):
     arrays, _ = load_checkpoint(out / "checkpoint.h5")
     assert np.count_nonzero(arrays["kind"] == REMOVED) == removed
     # removal happens inside the compiled loop, at the same step however the run is cut
-    case = parse_case(THROWN.format(outflow="remove"))
-    whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
-    for sim in (whole, cut):
-        sim.initialise()
-    whole.advance(0.15, 100000)
-    while cut.state.t < 0.15 - 1e-12:
-        cut.advance(0.15, 7)
+    case = parse_case(thrown("remove"))
+    whole, cut = whole_and_cut(case, tmp_path, 0.15, 7)
     assert whole.removed() == cut.removed() == (removed, pytest.approx(last["attrs"]["removed_mass"]))
     assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
 

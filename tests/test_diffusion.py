@@ -9,49 +9,23 @@ from sphnb.physics.diffusion import density_diffusion_pair, hydrostatic_density_
 from sphnb.physics.kernel import wendland_c2_constant, wendland_dw_over_r
 from sphnb.solver import Simulation
 
-BOX = """
-[case]
-name = "diffusion_box"
-[tank]
-width = 0.4
-height = 0.4
-periodic = [true, true]
-[lattice]
-kind = "square"
-spacing = 0.02
-[[fluid]]
-lower = [0.0, 0.0]
-upper = [0.4, 0.4]
-hydrostatic = false
-[physics]
-gravity = [0.0, 0.0]
-c0 = 10.0
-alpha = 0.0
-xsph = 0.0
-shepard_interval = 0
-density_diffusion = {delta}
-[time]
-end = 0.1
-"""
+from conftest import SQUARE_LATTICE, case_text
 
-TANK = """
-[case]
-name = "diffusion_tank"
-[tank]
-width = 0.4
-height = 0.5
-[lattice]
-kind = "square"
-spacing = 0.02
-[[fluid]]
-lower = [0.0, 0.0]
-upper = [0.4, 0.4]
-[physics]
-c0 = 20.0
-density_diffusion = {delta}
-[time]
-end = 0.1
-"""
+def box(delta):
+    """A periodic box at rest, without gravity."""
+    return case_text("diffusion_box", tank={"width": 0.4, "height": 0.4, "periodic": [True, True]},
+                     lattice=SQUARE_LATTICE,
+                     fluid=[{"lower": [0.0, 0.0], "upper": [0.4, 0.4], "hydrostatic": False}],
+                     physics={"gravity": [0.0, 0.0], "c0": 10.0, "alpha": 0.0, "xsph": 0.0, "shepard_interval": 0,
+                              "density_diffusion": delta},
+                     time={"end": 0.1})
+
+
+def tank(delta):
+    """A pool at its hydrostatic start."""
+    return case_text("diffusion_tank", tank={"width": 0.4, "height": 0.5}, lattice=SQUARE_LATTICE,
+                     fluid=[{"lower": [0.0, 0.0], "upper": [0.4, 0.4]}],
+                     physics={"c0": 20.0, "density_diffusion": delta}, time={"end": 0.1})
 
 
 def test_pair_term_signs():
@@ -66,7 +40,7 @@ def test_pair_term_signs():
 
 
 def rates(tmp_path, text, delta, perturb=None):
-    sim = Simulation.from_case(parse_case(text.format(delta=delta)), out_dir=tmp_path / f"d{delta}")
+    sim = Simulation.from_case(parse_case(text(delta)), out_dir=tmp_path / f"d{delta}")
     if perturb is not None:
         sim.state.rho[:] = perturb(sim.state)
     sim.initialise()
@@ -78,8 +52,8 @@ def noisy(state):
 
 
 def test_diffusion_conserves_volume_weighted_density_and_smooths_it(tmp_path):
-    off = rates(tmp_path, BOX, 0.0, noisy)
-    on = rates(tmp_path, BOX, 0.1, noisy)
+    off = rates(tmp_path, box, 0.0, noisy)
+    on = rates(tmp_path, box, 0.1, noisy)
     np.testing.assert_array_equal(off.rho, on.rho)
     d = on.drho - off.drho  # the diffusion term D_i alone
     vol = on.m / on.rho
@@ -92,12 +66,12 @@ def test_diffusion_conserves_volume_weighted_density_and_smooths_it(tmp_path):
 def test_a_hydrostatic_tank_is_not_diffused(tmp_path):
     """At the hydrostatic start the corrected term is a small fraction of what the uncorrected
     delta-SPH term gives beside the free surface and the walls, where its sums are one-sided."""
-    off = rates(tmp_path, TANK, 0.0)
-    on = rates(tmp_path, TANK, 0.1)
+    off = rates(tmp_path, tank, 0.0)
+    on = rates(tmp_path, tank, 0.1)
     fluid = on.kind == 0
     d = (on.drho - off.drho)[fluid]
     x, rho, vol = on.x[fluid], on.rho[fluid], (on.m / on.rho)[fluid]
-    h = parse_case(TANK.format(delta=0.1)).h
+    h = parse_case(tank(0.1)).h
     a_d = wendland_c2_constant(h, 2)
     # the uncorrected term, by brute force over the fluid: delta h c0 sum_j V_j (-2 F) (rho_j - rho_i)
     r = np.hypot(*(x[:, None, :] - x[None, :, :]).transpose(2, 0, 1))

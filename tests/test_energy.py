@@ -13,43 +13,22 @@ from sphnb.plots import time_series
 from sphnb.monitors import SimulationError
 from sphnb.solver import Simulation
 
-DROPLET = """
-[case]
-name = "drop"
-[tank]
-width = 0.6
-height = 0.6
-periodic = [true, true]
-[lattice]
-kind = "square"
-spacing = 0.01
-[smoothing]
-ratio = 1.5
-[[droplet]]
-centre = [0.3, 0.3]
-radius = 0.1
-velocity_gradient = [[2.0, 0.0], [0.0, -2.0]]
-[physics]
-gravity = [0.0, 0.0]
-c0 = 20.0
-scheme = "classic"
-alpha = 0.0
-xsph = 0.0
-declumping = 0.0
-shepard_interval = 0
-surface_tension = {sigma}
-surface_tension_model = "{model}"
-[time]
-end = {end}
-cfl = {cfl}
-integrator = "{integrator}"
-[output]
-interval = 0.01
-"""
+from conftest import case_text
+
+
+def droplet_case(sigma, model, end, cfl, integrator):
+    """A mode-2 droplet in a periodic box without gravity and without dissipation."""
+    return case_text("drop", tank={"width": 0.6, "height": 0.6, "periodic": [True, True]},
+                     lattice={"kind": "square", "spacing": 0.01}, smoothing={"ratio": 1.5},
+                     droplet=[{"centre": [0.3, 0.3], "radius": 0.1, "velocity_gradient": [[2.0, 0.0], [0.0, -2.0]]}],
+                     physics={"gravity": [0.0, 0.0], "c0": 20.0, "scheme": "classic", "alpha": 0.0, "xsph": 0.0,
+                              "declumping": 0.0, "shepard_interval": 0, "surface_tension": sigma,
+                              "surface_tension_model": model},
+                     time={"end": end, "cfl": cfl, "integrator": integrator}, output={"interval": 0.01})
 
 
 def droplet(tmp_path, sigma=0.05, model="pairwise", end=0.17, cfl=0.15, integrator="verlet"):
-    text = DROPLET.format(sigma=sigma, model=model, end=end, cfl=cfl, integrator=integrator)
+    text = droplet_case(sigma, model, end, cfl, integrator)
     sim = Simulation.from_case(parse_case(text), out_dir=tmp_path)
     sim.run()
     return sim, time_series(sim.run_path)
@@ -92,7 +71,7 @@ def test_csf_surface_energy_is_sigma_times_the_perimeter(tmp_path):
     2 pi R to within 10 % on the initial lattice (measured 0.935 at R/dx = 10): the one-sided
     colour gradient integrates to 0.487 of the length there, and f = 1.92 was set on forces."""
     # the feature set of tests/test_csf.py (the default scheme, laminar viscosity), compiled there anyway
-    case = parse_case(DROPLET.format(sigma=2.0, model="csf", end=0.01, cfl=0.6, integrator="verlet"),
+    case = parse_case(droplet_case(2.0, "csf", 0.01, 0.6, "verlet"),
                       overrides=["physics.scheme=riemann-reconstructed", "physics.declumping=1", "physics.viscosity=0.2"])
     sim = Simulation.from_case(case, out_dir=tmp_path)
     sim.initialise()

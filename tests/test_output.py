@@ -199,7 +199,6 @@ def test_open_append_and_readers_refuse_bad_files(tmp_path):
         read_frame(run, "000007")
 
 
-
 def test_frame_that_fails_half_way_is_rolled_back(tmp_path, monkeypatch):
     """ENOSPC part-way through a frame: one line, the frame is gone from the file and the
     index, the earlier frames are intact and the next frame takes the free name."""
@@ -381,36 +380,36 @@ def test_checkpoint_overwrite_replaces_content(tmp_path):
     assert attrs == {"step": 2} and np.array_equal(arrays["x"], np.ones(4))
 
 
-def test_load_refuses_missing_file(tmp_path):
-    path = tmp_path / "nothing.h5"
+def refusal(path, **options):
+    """The one-line message with which load_checkpoint refuses `path`."""
     with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "no such" in assert_one_line_from(exc_info, path)
+        load_checkpoint(path, **options)
+    return assert_one_line_from(exc_info, path)
 
 
-def test_load_refuses_truncated_file(tmp_path):
+def saved_checkpoint(tmp_path, change=None):
+    """A checkpoint written by save_checkpoint, then changed by `change(path)`."""
     path = tmp_path / "state.h5"
     save_checkpoint(path, *checkpoint_content())
+    if change is not None:
+        change(path)
+    return path
+
+
+def set_attribute(name, value):
+    def change(path):
+        with h5py.File(path, "r+") as h5file:
+            h5file.attrs[name] = value
+    return change
+
+
+def truncate_to_half(path):
     size = path.stat().st_size
     with open(path, "r+b") as fh:
         fh.truncate(size // 2)
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert_one_line_from(exc_info, path)
 
 
-def test_load_refuses_non_hdf5_file(tmp_path):
-    path = tmp_path / "state.h5"
-    path.write_bytes(b"not an hdf5 file at all" * 10)
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "HDF5" in assert_one_line_from(exc_info, path)
-
-
-def test_load_detects_flipped_data_byte(tmp_path):
-    path = tmp_path / "state.h5"
-    arrays, attrs = checkpoint_content()
-    save_checkpoint(path, arrays, attrs)
+def flip_a_data_bit(path):
     with h5py.File(path, "r") as h5file:
         offset = h5file["x"].id.get_offset()
     assert offset is not None
@@ -419,53 +418,49 @@ def test_load_detects_flipped_data_byte(tmp_path):
         byte = fh.read(1)[0]
         fh.seek(offset + 123)
         fh.write(bytes([byte ^ 0x01]))
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "checksum mismatch: the file is corrupt" in assert_one_line_from(exc_info, path)
+
+
+def test_load_refuses_missing_file(tmp_path):
+    assert "no such" in refusal(tmp_path / "nothing.h5")
+
+
+def test_load_refuses_truncated_file(tmp_path):
+    refusal(saved_checkpoint(tmp_path, truncate_to_half))
+
+
+def test_load_refuses_non_hdf5_file(tmp_path):
+    path = tmp_path / "state.h5"
+    path.write_bytes(b"not an hdf5 file at all" * 10)
+    assert "HDF5" in refusal(path)
+
+
+def test_load_detects_flipped_data_byte(tmp_path):
+    assert "checksum mismatch: the file is corrupt" in refusal(saved_checkpoint(tmp_path, flip_a_data_bit))
 
 
 def test_load_detects_changed_attribute(tmp_path):
-    path = tmp_path / "state.h5"
-    save_checkpoint(path, *checkpoint_content())
-    with h5py.File(path, "r+") as h5file:
-        h5file.attrs["step"] = 1235
-    with pytest.raises(CheckpointError, match="checksum mismatch"):
-        load_checkpoint(path)
+    assert "checksum mismatch" in refusal(saved_checkpoint(tmp_path, set_attribute("step", 1235)))
 
 
 def test_load_refuses_run_file(tmp_path):
-    path = write_run(tmp_path / "run.h5", [0.0])
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "is a run file, not a checkpoint" in assert_one_line_from(exc_info, path)
+    assert "is a run file, not a checkpoint" in refusal(write_run(tmp_path / "run.h5", [0.0]))
 
 
 def test_load_refuses_other_format(tmp_path):
     path = tmp_path / "other.h5"
     with h5py.File(path, "w") as h5file:
         h5file.create_dataset("x", data=np.zeros(3))
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "not a sphnb checkpoint" in assert_one_line_from(exc_info, path)
+    assert "not a sphnb checkpoint" in refusal(path)
 
 
 def test_load_refuses_future_format_version(tmp_path):
-    path = tmp_path / "state.h5"
-    save_checkpoint(path, *checkpoint_content())
-    with h5py.File(path, "r+") as h5file:
-        h5file.attrs["format_version"] = 2
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path)
-    assert "newer" in assert_one_line_from(exc_info, path)
+    assert "newer" in refusal(saved_checkpoint(tmp_path, set_attribute("format_version", 2)))
 
 
 def test_load_refuses_missing_required(tmp_path):
-    path = tmp_path / "state.h5"
-    save_checkpoint(path, *checkpoint_content())
+    path = saved_checkpoint(tmp_path)
     load_checkpoint(path, required=["x", "t"])
-    with pytest.raises(CheckpointError) as exc_info:
-        load_checkpoint(path, required=["x", "rho", "t", "dt"])
-    message = assert_one_line_from(exc_info, path)
+    message = refusal(path, required=["x", "rho", "t", "dt"])
     assert "rho" in message and "dt" in message
 
 

@@ -9,7 +9,7 @@ from sphnb.output import list_frames, load_checkpoint, read_frame
 from sphnb.monitors import SimulationError
 from sphnb.solver import Simulation
 
-from conftest import COARSE_SPLASH, CONFIGS, assert_momentum_conserved, case_from, same_state
+from conftest import COARSE_SPLASH, CONFIGS, SQUARE_LATTICE, assert_momentum_conserved, case_from, case_text, same_state, whole_and_cut
 
 G = 9.81
 
@@ -20,36 +20,13 @@ def run(case, tmp_path, t_end=None, name="run"):
     return sim
 
 
-BLOB = """
-[case]
-name = "blob"
-[tank]
-width = 1.0
-height = 1.0
-[lattice]
-kind = "square"
-spacing = 0.02
-[smoothing]
-ratio = 1.5
-[[fluid]]
-lower = [0.3, 0.3]
-upper = [0.7, 0.7]
-hydrostatic = false
-[physics]
-gravity = [0.0, 0.0]
-c0 = 20.0
-scheme = "{scheme}"
-alpha = 0.05
-beta = 0.1
-viscosity = 0.01
-surface_tension = 0.5
-xsph = 0.5
-shepard_interval = 7
-[time]
-end = 0.02
-[output]
-energy = true
-"""
+def blob(scheme):
+    """A square of fluid at rest in a large tank, without gravity, with every pair term."""
+    return case_text("blob", tank={"width": 1.0, "height": 1.0}, lattice=SQUARE_LATTICE, smoothing={"ratio": 1.5},
+                     fluid=[{"lower": [0.3, 0.3], "upper": [0.7, 0.7], "hydrostatic": False}],
+                     physics={"gravity": [0.0, 0.0], "c0": 20.0, "scheme": scheme, "alpha": 0.05, "beta": 0.1,
+                              "viscosity": 0.01, "surface_tension": 0.5, "xsph": 0.5, "shepard_interval": 7},
+                     time={"end": 0.02}, output={"energy": True})
 
 
 # the plain Riemann solver with every pair term; the default (reconstructed) scheme and classic
@@ -70,7 +47,7 @@ def test_linear_momentum_is_conserved_without_walls_and_gravity(label, tmp_path)
     """A free blob with random velocities: every pair term is antisymmetric, so
     sum m dv/dt = 0 and the total momentum stays constant to round-off."""
     scheme, overrides = MOMENTUM_CASES[label]
-    case = parse_case(BLOB.format(scheme=scheme), overrides=overrides)
+    case = parse_case(blob(scheme), overrides=overrides)
     sim = Simulation.from_case(case, out_dir=tmp_path)
     assert_momentum_conserved(sim, seed=3, jitter=0.002, advance=lambda sim: sim.advance(0.02, 10**6))
 
@@ -123,12 +100,7 @@ def test_steps_do_not_depend_on_how_the_run_is_cut_into_calls(tmp_path):
     must come from the same code in every case (two inlined copies of the step-size check can
     round the step one ulp apart: the free-slip splash, cut at step 65)."""
     case = case_from("splash", *COARSE_SPLASH, "output.times=[]")
-    whole, cut = (Simulation.from_case(case, out_dir=tmp_path / n) for n in ("whole", "cut"))
-    for sim in (whole, cut):
-        sim.initialise()
-    whole.advance(0.06, 100000)
-    while cut.state.t < 0.06 - 1e-12:
-        cut.advance(0.06, 1)
+    whole, cut = whole_and_cut(case, tmp_path, 0.06, 1)
     assert whole.state.step == cut.state.step > 60
     assert same_state(whole.state.checkpoint_arrays(), cut.state.checkpoint_arrays())
 

@@ -9,38 +9,17 @@ from sphnb.physics.kernel import wendland_values
 from sphnb.physics.shifting import shifting_pair_weight
 from sphnb.solver import Simulation
 
-BOX = """
-[case]
-name = "shift_box"
-[tank]
-width = 0.4
-height = 0.4
-periodic = [true, true]
-[lattice]
-kind = "square"
-spacing = 0.02
-[smoothing]
-ratio = 2.0
-[[fluid]]
-lower = [0.0, 0.0]
-upper = [0.4, 0.4]
-hydrostatic = false
-velocity = [1.0, 0.0]
-[physics]
-gravity = [0.0, 0.0]
-c0 = 10.0
-scheme = "riemann-limited"
-viscosity = 0.001
-alpha = 0.0
-xsph = 0.0
-declumping = 0.0
-shepard_interval = 0
-shifting = {shifting}
-[time]
-end = 0.1
-[output]
-interval = 0.1
-"""
+from conftest import SQUARE_LATTICE, case_text
+
+def box_case(shifting):
+    """A periodic box moving uniformly at 1 m/s, without gravity."""
+    return case_text("shift_box", tank={"width": 0.4, "height": 0.4, "periodic": [True, True]},
+                     lattice=SQUARE_LATTICE, smoothing={"ratio": 2.0},
+                     fluid=[{"lower": [0.0, 0.0], "upper": [0.4, 0.4], "hydrostatic": False, "velocity": [1.0, 0.0]}],
+                     physics={"gravity": [0.0, 0.0], "c0": 10.0, "scheme": "riemann-limited", "viscosity": 0.001,
+                              "alpha": 0.0, "xsph": 0.0, "declumping": 0.0, "shepard_interval": 0,
+                              "shifting": shifting},
+                     time={"end": 0.1}, output={"interval": 0.1})
 
 
 def kernel_sums(x, h, length):
@@ -51,7 +30,7 @@ def kernel_sums(x, h, length):
 
 
 def box(tmp_path, shifting, perturb=0.0):
-    sim = Simulation.from_case(parse_case(BOX.format(shifting=shifting)), out_dir=tmp_path)
+    sim = Simulation.from_case(parse_case(box_case(shifting)), out_dir=tmp_path)
     s = sim.state
     if perturb:
         rng = np.random.default_rng(7)
@@ -91,25 +70,9 @@ def test_shifting_evens_out_a_disordered_lattice(tmp_path):
     assert spreads[4.0][1] < 0.05 * spreads[4.0][0]
 
 
-TANK = """
-[case]
-name = "shift_tank"
-[tank]
-width = 0.4
-height = 0.5
-[lattice]
-kind = "square"
-spacing = 0.02
-[[fluid]]
-lower = [0.0, 0.0]
-upper = [0.4, 0.3]
-[physics]
-c0 = 20.0
-xsph = 0.0
-shifting = 4.0
-[time]
-end = 0.1
-"""
+TANK = case_text("shift_tank", tank={"width": 0.4, "height": 0.5}, lattice=SQUARE_LATTICE,
+                 fluid=[{"lower": [0.0, 0.0], "upper": [0.4, 0.3]}],
+                 physics={"c0": 20.0, "xsph": 0.0, "shifting": 4.0}, time={"end": 0.1})
 
 
 def test_shifting_with_a_free_surface_moves_nobody_across_it(tmp_path):
