@@ -182,7 +182,6 @@ def wrap_into_period(x, length):
     return y
 
 
-
 @term
 def cell_index(xi, g, dim):
     """Linear cell index of position xi (x fastest), padding offset included, or

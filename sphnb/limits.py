@@ -117,8 +117,6 @@ def check_memory(case):
     return need
 
 
-
-
 def check_limits(case, limits, t_from):
     """Refuse a case whose time step would be zero, not a number, or absurdly small, or that asks
     for more output events than MAX_EVENTS."""

@@ -279,7 +279,6 @@ def oscillation_metrics(path, case):
     return out
 
 
-
 def elliptical_drop_metrics(path, case):
     """Semi-axes from the second moments (a uniform ellipse has <x^2> = a^2 / 4) against
     Monaghan's exact drop, the centre pressure fitted to P0 (1 - x^2/a^2 - y^2/b^2), and the
