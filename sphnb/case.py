@@ -344,6 +344,27 @@ class Tank:
     outflow: Outflow = Outflow.STOP
     #: the extent along y in 3-D (0 in 2-D)
     depth: float = 0.0
+    #: static contact angles (degrees) of the walls, 0 for none: every wall, and per wall
+    contact_angle: float = 0.0
+    contact_angle_floor: float = 0.0
+    contact_angle_left: float = 0.0
+    contact_angle_right: float = 0.0
+    contact_angle_front: float = 0.0
+    contact_angle_back: float = 0.0
+
+    @property
+    def wetting(self) -> bool:
+        """Whether any wall has a contact angle."""
+        return any(a > 0.0 for a in self.contact_angles)
+
+    @property
+    def contact_angles(self) -> tuple[float, ...]:
+        """The walls' contact angles (degrees): the lower and upper wall of every horizontal axis
+        (x, then y in 3-D), then the floor; 0 for none."""
+        sides = (self.contact_angle_left, self.contact_angle_right)
+        if self.depth > 0.0:
+            sides += (self.contact_angle_front, self.contact_angle_back)
+        return sides + (self.contact_angle_floor,)
 
     @property
     def lengths(self) -> tuple[float, ...]:
@@ -490,7 +511,7 @@ class Physics:
     surface_tension_range: float
     surface_tension_calibration: Calibration
     #: "pairwise" (Tartakovsky & Meakin, calibrated from sigma) or "csf" (continuum surface force)
-    surface_tension_model: SurfaceTensionModel = SurfaceTensionModel.PAIRWISE
+    surface_tension_model: SurfaceTensionModel = SurfaceTensionModel.CSF
     #: constant added to the Tait pressure (Pa); keeps closed flows (Taylor-Green) out of
     #: negative pressure and the tensile instability. Must stay 0 with a free surface.
     background_pressure: float = 0.0
@@ -926,6 +947,10 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
             f"{_g(pair_range)} m, not beyond the nearest spacing {_g(lattice.nearest_spacing)} m: no pair "
             f"would feel the force; raise it above {_g(lattice.nearest_spacing / h)}"
         )
+    if tank.wetting and not (physics.surface_tension > 0 and physics.surface_tension_model == SurfaceTensionModel.CSF
+                             and tank.wall == WallModel.DUMMY):
+        _refuse(source, "tank.contact_angle: a contact angle needs physics.surface_tension > 0 with "
+                'physics.surface_tension_model = "csf" and tank.wall = "dummy"')
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
         everywhere = ", ".join(["true"] * dimension)
         physics_table.fail(
@@ -968,7 +993,19 @@ def _read_tank(t: _Table) -> Tank:
         t.fail(f"tank.depth = {depth!r}: a 2-D case has no depth (set case.dimension = 3 for a box tank)")
     if t.dim == 3 and depth is None:
         t.fail("missing required key tank.depth: a 3-D tank is [0, width] x [0, depth] x [0, height]")
-    return t.build(Tank, depth=depth or 0.0)
+    every = t.read("contact_angle")
+    angles = {}
+    for wall in CONTACT_ANGLE_WALLS:
+        name = f"contact_angle_{wall}"
+        angle = t.read(name)
+        if angle and t.dim == 2 and wall in ("front", "back"):
+            t.fail(f"tank.{name} = {angle!r}: a 2-D tank has no {wall} wall")
+        angles[name] = every if angle is None else angle
+    return t.build(Tank, depth=depth or 0.0, **angles)
+
+
+#: the walls a contact angle can be given for, as their keys name them
+CONTACT_ANGLE_WALLS = ("floor", "left", "right", "front", "back")
 
 
 def _read_lattice(t: _Table) -> Lattice:

@@ -34,7 +34,7 @@ from .loops import OnceParts, PassParts
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL
 from .physics.correction import load_matrix, zero_matrix
 from .quantities import pair_builder, particle_builder, resolve
-from .state import moment_columns
+from .state import moment_layout
 from .terms import FINISH_ZERO, FLAG, LEAVE, MATRIX, SCALAR, VECTOR, Output, finish_needs_of, needs_of
 from .vec import axpy, zeros
 
@@ -121,7 +121,7 @@ class _Layout:
         self.factor = {name: n for n, name in enumerate(dict.fromkeys(along))}
         self.last_along = {name: max(k for k, t in enumerate(spec.terms) if t.along_gradient and t.sums[0] == name)
                            for name in self.factor}
-        columns = moment_columns(dim, features.velocity_gradient)
+        columns = moment_layout(features)
         main = [t for t in spec.terms if t.couples != (REPULSIVE_WALL,)]
         walls = [t for t in spec.terms if t.couples == (REPULSIVE_WALL,)]
         # particle i's quantities: what the pair parts read, before the sweep; in the gather
@@ -314,7 +314,7 @@ def _near_sweep(L, near_terms, dim, features):
     those terms over them."""
     within = near_terms[0].within
     make_near_pair = pair_builder(dim, resolve((), needs_of(near_terms)[1])[1], features,
-                                  moment_columns(dim, features.velocity_gradient))
+                                  moment_layout(features))
 
     @inline
     def near(j, r2, S, prm):

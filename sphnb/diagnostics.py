@@ -10,9 +10,9 @@ equations exchange without loss:
     surface        the surface-tension model's (physics.surface_tension): for the pairwise
                    model the sum over fluid pairs of phi(r_ij), the potential the pair force
                    derives from (its bulk part is large and negative, only changes matter);
-                   for CSF sigma sum_i V_i |g_i| f, the colour-function form of sigma times
-                   the interface length (the one-sided colour gradient integrates to about
-                   1/f of the length)
+                   for CSF 2 sigma sum_i V_i |g_i|, the colour-function form of sigma times
+                   the interface length (the one-sided colour gradient integrates to half
+                   the jump)
 
 With the classic scheme and no artificial viscosity, XSPH, shifting or Shepard steps
 their sum is conserved up to the time-integration error. The Riemann solvers and both

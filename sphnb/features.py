@@ -49,6 +49,7 @@ class Features(NamedTuple):
     kernel_correction: bool = False
     integrator: int = int(Integrator.VERLET)
     materials: int = 1  # the number of materials (physics.eos)
+    contact_angles: tuple = ()  # CSF wetting: case.Tank.contact_angles (degrees, 0 where none), or () for none
 
     @property
     def verlet(self):
@@ -98,7 +99,19 @@ def features_for(case):
         kernel_correction=bool(ph.kernel_correction),
         integrator=int(case.time.integrator),
         materials=len(case_materials(case)),
+        contact_angles=wall_contact_angles(case),
     )
+
+
+def wall_contact_angles(case):
+    """The contact angle of each wall that exists (case.Tank.contact_angles, 0 on a periodic
+    axis, where there is no wall), or () where no wall has one."""
+    tank = case.tank
+    if not tank.wetting:
+        return ()
+    horizontal = [a for a in range(case.dimension) if a != case.vertical]
+    present = [not tank.periodic[a] for a in horizontal for _ in (0, 1)] + [not tank.periodic[case.vertical]]
+    return tuple(float(angle) if here else 0.0 for angle, here in zip(tank.contact_angles, present))
 
 
 def case_materials(case):

@@ -401,7 +401,7 @@ def make_integrator(passes, cache=True):
     DIM = features.dim
     DUMMY = features.wall == WallModel.DUMMY
     SHEPARD = bool(features.shepard)
-    SURFACE_FORCE = features.tension.force_pass(DIM, ()) is not None
+    SURFACE_FORCE = hasattr(passes, "surface_force")
     MOMENTS = features.volume_moments
     VERLET = features.verlet
     fluid_rates = passes.fluid_rates
@@ -409,6 +409,8 @@ def make_integrator(passes, cache=True):
     shepard_density = passes.shepard_density
     volume_moments = passes.volume_moments
     surface_force = getattr(passes, "surface_force", None)
+    surface_normals = getattr(passes, "surface_normals", None)
+    surface_curvature = getattr(passes, "surface_curvature", None)
     momentum_rates = passes.momentum_rates
     # Verlet's continuity pass visits each pair once (sphnb.loops.pair_once_pass): 0.72 to 0.80 of
     # the gather pass's time on the splash at 1 and 2 threads. Its moments and momentum passes stay
@@ -451,7 +453,9 @@ def make_integrator(passes, cache=True):
             momentum_rates(S, prm, grid, (P.acc, P.drift), nbr)
         else:
             fluid_rates(S, prm, grid, (P.drho, P.acc, P.drift), nbr)
-        if SURFACE_FORCE:
+        if SURFACE_FORCE:  # after the moments pass: the surface geometry, then the force (physics.csf)
+            surface_normals(S, prm, grid, (W.moments,), nbr)
+            surface_curvature(S, prm, grid, (W.moments,), nbr)
             surface_force(S, prm, grid, (P.acc,), nbr)
 
     @jit

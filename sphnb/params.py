@@ -36,7 +36,7 @@ class Params(NamedTuple):
     xsph: float  # XSPH epsilon
     pair_strength: float  # pairwise surface tension s
     pair_range: float  # its range R (m)
-    csf_sigma: float  # surface tension the CSF force applies (free-surface factor included)
+    csf_sigma: float  # sigma of the continuum surface force (0 with any other model)
     lj_r0: float  # repulsive boundary: cut-off (m)
     lj_d: float  # ... and strength D (m^2/s^2)
     shift_strength: float  # shifting A h U (m^2/s)

@@ -10,8 +10,10 @@ into loop forms (sphnb.compose) and wrapped by the CPU shells (sphnb.loops).
     momentum_rates    dv/dt and u (Verlet's first pass)             out = (acc, xsph)
     continuity_rates  drho/dt                                       out = (drho,)
     fluid_rates       both in one sweep (predictor-corrector)       out = (drho, acc, xsph)
+    surface_normals   the surface normal, weight and depth          out = (moments,)
+    surface_curvature the curvature at the surface                  out = (moments,)
     surface_force     the surface-tension model's own force, added  out = (acc,)
-                      to dv/dt (where the model has one: CSF)
+                      to dv/dt (these three where the model has them: CSF)
     momentum_once, continuity_once, moments_once
                       the same three with each pair visited once (sphnb.loops.pair_once_pass;
                       the time loop runs continuity in this form), out as above plus, where
@@ -30,10 +32,11 @@ from .compose import gather_parts, once_parts
 from .jit import disk_cached
 from .loops import OnceParts, gather_pass, pair_once_pass
 from .scheme import feature_specs, geometry_specs
-from .state import moment_columns
+from .state import moment_layout
 
 # the compiled name of each pass: (spec, form)
 GATHER = {"momentum_rates": "momentum", "continuity_rates": "continuity", "fluid_rates": "rates",
+          "surface_normals": "surface_normals", "surface_curvature": "surface_curvature",
           "surface_force": "surface_force"}
 ONCE = {"momentum_once": "momentum", "continuity_once": "continuity", "moments_once": "volume_moments"}
 OUTPUT_ARRAYS = {"momentum": 2, "continuity": 1, "volume_moments": 1}
@@ -78,7 +81,7 @@ class Passes:
         moments buffer, which the next step fills anew anyway."""
         work = state.work
         self.volume_moments(self.fields(state.particles, work), prm, grid, (work.moments,), work.nbr)
-        col = moment_columns(state.dim, self.features.velocity_gradient)
+        col = moment_layout(self.features)
         return work.moments[:, col.gradient:col.gradient + state.dim], work.moments[:, col.div_r]
 
     def per_particle(self, name, state, prm, grid):

@@ -13,7 +13,12 @@ Particle:
     full            i's support is full (div r_i, physics.correction)
     at_surface      i is at a free surface (div r_i, physics.shifting)
     colour_grad     the colour gradient g_i, and div_r the div r_i, of the moments buffer
-    normal          the outward unit normal -g_i / |g_i| (CSF: only where g_i is not small)
+    normal          the outward unit normal -g_i / |g_i| (where g_i is not small)
+    surface_normal, surface_weight, surface_depth, curvature
+                    the surface geometry of the continuum surface force (physics.csf): the
+                    smoothed unit normal, the smooth surface weight, the depth below the
+                    surface and the curvature there
+    x               i's position
     material        i's Material (physics.eos: rho0, c0, gamma, B)
 Pair (of neighbour j):
     j, kind, d, r2, r
@@ -25,6 +30,8 @@ Pair (of neighbour j):
                     with the kernel correction, else grad
     colour_grad     j's colour gradient g_j, and div_r its div r_j
     normal          j's outward unit normal -g_j / |g_j| (where the pass accepts j)
+    surface_normal, surface_weight, curvature
+                    j's surface geometry (physics.csf)
 """
 from collections import namedtuple
 from typing import NamedTuple
@@ -45,7 +52,7 @@ from .physics.riemann import (
 )
 from .physics.shifting import at_free_surface
 from .physics.walls import geometric_volume, mirror_velocity, slip_mirror_velocity, wall_side
-from .vec import add, dot, load, norm2, scale, take, zeros
+from .vec import add, dot, load, load_at, norm2, scale, take, zeros
 
 
 class Particle(NamedTuple):
@@ -65,6 +72,11 @@ class Particle(NamedTuple):
     normal: tuple
     div_r: float
     material: tuple
+    surface_normal: tuple
+    surface_weight: float
+    surface_depth: float
+    curvature: float
+    x: tuple
 
 
 class Pair(NamedTuple):
@@ -91,6 +103,9 @@ class Pair(NamedTuple):
     colour_grad: tuple
     normal: tuple
     div_r: float
+    surface_normal: tuple
+    surface_weight: float
+    curvature: float
 
 
 PARTICLE_FIELDS = frozenset(Particle._fields) - {"i"}
@@ -174,10 +189,15 @@ def particle_builder(dim, own, features, columns, given=None):
         ("vol", field("vol", "m / rho", "0.0")),
         ("div_r", field("div_r", "S.moments[i, DIV_R]", "0.0")),
         ("mat", field("material", "material(prm, S.materials, S.material, i)", "NO_MATERIAL")),
+        ("sn", field("surface_normal", "load_at(S.moments, i, SURFACE, DIM)", "zeros(DIM)")),
+        ("sw", field("surface_weight", "S.moments[i, SURFACE + DIM]", "0.0")),
+        ("sd", field("surface_depth", "S.moments[i, SURFACE + DIM + 1]", "0.0")),
+        ("kappa", field("curvature", "S.moments[i, SURFACE + DIM + 2]", "0.0")),
+        ("x", field("x", "load(S.x, i, DIM)", "zeros(DIM)")),
     ]
     signature = "i, S, prm, known" if with_known else "i, S, prm"
     variables = dict(zip(Particle._fields, ("i", "v", "rho", "inv_rho", "p", "c", "m", "vol", "b", "grad_v", "full",
-                                            "surface", "g", "normal", "div_r", "mat")))
+                                            "surface", "g", "normal", "div_r", "mat", "sn", "sw", "sd", "kappa", "x")))
     # the record holds just the fields asked for: less for numba and LLVM than zeros in every field
     fields = [f for f in Particle._fields if f == "i" or f in own or f in given]
     record = namedtuple("Particle", fields)
@@ -187,6 +207,7 @@ def particle_builder(dim, own, features, columns, given=None):
                  at_free_surface=at_free_surface, load=load, zeros=zeros, scale=scale, norm2=norm2, np=np,
                  material=material_lookup(features.materials), NO_MATERIAL=Material(0.0, 0.0, 0.0, 0.0), DIM=dim,
                  B_COL=columns.correction, GV_COL=columns.velocity_gradient, DIV_R=columns.div_r,
+                 SURFACE=columns.surface, load_at=load_at,
                  FULL_DIV_R=FULL_SUPPORT_DIV_R_SHARE * dim)  # div r of a full support (physics.correction)
     return _compiled(source, "build", names)
 
@@ -294,11 +315,14 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
     fields = [f for f in Pair._fields if f in ("j", "kind", "d", "r2") or f in needs]
     variables = dict(zip(Pair._fields, ("j", "k_j", "d", "r2", "r", "v", "v_pair", "rho_j", "p_j", "c_j", "m_j", "vol",
                                         "fw", "grad", "w", "rho_bar", "full", "p_star", "v_star", "grad_c", "g",
-                                        "normal", "div_r")))
+                                        "normal", "div_r", "sn", "sw", "kappa")))
     lines += [
         "v = " + field(N_V, "load(S.v, j, DIM)", "zeros(DIM)"),
         "w = " + field(N_W, "wendland_w(r, prm.h, prm.a_d)", "0.0"),
         "div_r = " + field(N_DIVR, "S.moments[j, DIV_R]", "0.0"),
+        "sn = " + field(N["surface_normal"], "load_at(S.moments, j, SURFACE, DIM)", "zeros(DIM)"),
+        "sw = " + field(N["surface_weight"], "S.moments[j, SURFACE + DIM]", "0.0"),
+        "kappa = " + field(N["curvature"], "S.moments[j, SURFACE + DIM + 2]", "0.0"),
         f"return True, Record({', '.join(variables[f] for f in fields)})",
     ]
     record = namedtuple("Pair", fields)
@@ -307,14 +331,15 @@ def pair_builder(dim, needs, features, columns, pressure_last=False, accepts=Non
                  zero_pair=zero_pair_maker(dim, record), neighbour_velocity=neighbour_velocity, pair_state=pair_state,
                  wendland_dw_over_r=wendland_dw_over_r, wendland_w=wendland_w, load_matrix=load_matrix,
                  zero_matrix=zero_matrix, geometric_volume=geometric_volume, mean_matvec=mean_matvec, matvec=matvec,
-                 FLUID=FLUID, DIM=DIM, DIV_R=DIV_R, GV_COL=GV_COL, B_COL=B_COL, FULL_DIV_R=FULL_DIV_R)
+                 FLUID=FLUID, DIM=DIM, DIV_R=DIV_R, GV_COL=GV_COL, B_COL=B_COL, FULL_DIV_R=FULL_DIV_R,
+                 SURFACE=columns.surface, load_at=load_at)
     return _compiled(source, "build", names)
 
 
 def zero_pair_maker(dim, record):
     """(j, kind, d, r2) -> a pair record of zeros beyond these."""
     zero = {"full": "False", **{f: "zeros(DIM)" for f in ("v", "v_pair", "grad", "v_star", "grad_c", "colour_grad",
-                                                          "normal")}}
+                                                          "normal", "surface_normal")}}
     values = {"j": "j", "kind": "kind", "d": "d", "r2": "r2"}
     source = ("def zero_pair(j, kind, d, r2):\n    return Record(" +
               ", ".join(values.get(f, zero.get(f, "0.0")) for f in record._fields) + ")\n")

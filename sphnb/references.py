@@ -45,6 +45,14 @@ def droplet_mode_period(n, sigma, rho, radius, dim=2):
     return 2.0 * math.pi / math.sqrt(factor * sigma / (rho * radius ** 3))
 
 
+def droplet_viscous_decay(n, nu, radius, dim=2):
+    """Amplitude decay rate of mode n of a droplet of small kinematic viscosity nu (1/s):
+    2 n (n - 1) nu / R^2 in 2-D (4 nu / R^2 for mode 2), (n - 1) (2n + 1) nu / R^2 for a sphere
+    (Lamb's Hydrodynamics, art. 355)."""
+    factor = (n - 1) * (2 * n + 1) if dim == 3 else 2 * n * (n - 1)
+    return factor * nu / radius ** 2
+
+
 def splash_contact_time(gap=0.68, g=G, speed=0.0):
     """When a drop falling at `speed` (m/s, downwards) across `gap` (m) under g touches the
     pool: gap = speed t + g t^2 / 2."""

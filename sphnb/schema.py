@@ -162,6 +162,22 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "reaches twice the tank's height): `stop` ends the run with a message naming it; `remove` takes "
             "it out and goes on, with the count and mass removed in every frame's attributes",
             choices=tuple(Outflow)),
+        Key("contact_angle", "number", 0.0,
+            "static contact angle of the liquid on every wall (degrees, measured through the liquid), for "
+            "the continuum surface force: near a wall the surface normal turns towards it "
+            "([method](method.md#surface-tension)); 0 leaves the walls without a contact-angle model "
+            "(the colour function counts them as liquid)", Range(0, 180, hi_open=True),
+            note="only with `physics.surface_tension_model = \"csf\"` and dummy walls"),
+        Key("contact_angle_floor", "number", Derived("contact_angle"), "the floor's contact angle (degrees; 0: none)",
+            Range(0, 180, hi_open=True)),
+        Key("contact_angle_left", "number", Derived("contact_angle"), "the wall x = 0 (degrees)",
+            Range(0, 180, hi_open=True)),
+        Key("contact_angle_right", "number", Derived("contact_angle"), "the wall x = width (degrees)",
+            Range(0, 180, hi_open=True)),
+        Key("contact_angle_front", "number", Derived("contact_angle"), "3-D: the wall y = 0 (degrees)",
+            Range(0, 180, hi_open=True)),
+        Key("contact_angle_back", "number", Derived("contact_angle"), "3-D: the wall y = depth (degrees)",
+            Range(0, 180, hi_open=True)),
     ),
     "lattice": (
         Key("kind", "choice", Derived('`"staggered"` (2-D), `"bcc"` (3-D)'),
@@ -230,9 +246,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("shepard_interval", "integer", 30,
             "Shepard density re-initialisation every this many steps; 0 is off", NON_NEGATIVE),
         Key("surface_tension", "number", 0.0, "surface tension coefficient sigma (N/m); 0 is off", NON_NEGATIVE),
-        Key("surface_tension_model", "choice", SurfaceTensionModel.PAIRWISE,
-            "the paper's pair force, or a continuum surface force (colour gradient, curvature; see "
-            "[validation](validation.md#static-droplet-laplace))", choices=tuple(SurfaceTensionModel)),
+        Key("surface_tension_model", "choice", SurfaceTensionModel.CSF,
+            "a continuum surface force consistent with the pressure force (colour gradient, curvature; it "
+            "passes the [Laplace and mode-2 tests](validation.md#static-droplet-laplace)), or the paper's "
+            "pair force", choices=tuple(SurfaceTensionModel)),
         Key("surface_tension_range", "number", 1.0, "range R of the pair force, in units of h",
             Range(0, 2, lo_open=True)),
         Key("surface_tension_calibration", "choice", Calibration.LATTICE,

@@ -12,7 +12,8 @@ code. sphnb.passes composes and compiles the specs (gather form, each-pair-once 
     momentum          dv/dt and the position-correction velocity u
     continuity        drho/dt
     rates             both in one sweep (the predictor-corrector)
-    surface_force     the surface-tension model's own pass, added to dv/dt (where it has one)
+    surface_normals, surface_curvature, surface_force
+                      the surface-tension model's own passes, the last added to dv/dt (CSF)
 """
 from .jit import inline
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL, WallModel
@@ -28,7 +29,7 @@ from .physics.pairwise import pair_potential_term
 from .physics.viscosity import artificial_viscosity_term, laminar_viscosity_term
 from .physics.walls import dummy_wall_state_term, repulsive_wall_term
 from .physics.xsph import xsph_term
-from .state import moment_columns
+from .state import moment_columns, moment_layout
 from .terms import FINISH_ZERO, FLAG, MATRIX, VECTOR, Channel, Output, PassSpec
 
 ALL_KINDS = (FLUID, DUMMY_WALL, REPULSIVE_WALL)
@@ -155,9 +156,8 @@ def rate_specs(features):
 def feature_specs(features):
     """The passes whose terms depend on the feature set."""
     specs = rate_specs(features)
-    force = features.tension.force_pass(features.dim, present_kinds(features))
-    if force is not None:
-        specs[force.name] = force
+    for spec in features.tension.force_passes(features, present_kinds(features), moment_layout(features)):
+        specs[spec.name] = spec
     if features.velocity_gradient:  # replaces the geometry's moments pass
         specs["volume_moments"] = moments_spec(features.dim, True)
     return specs

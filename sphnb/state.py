@@ -49,20 +49,31 @@ def missing_checkpoint_arrays(arrays):
 
 class MomentColumns(NamedTuple):
     """The columns of the volume-moments buffer (Work.moments) in `dim` dimensions: what the
-    moments pass writes (passes "volume_moments") and every reader takes from it."""
+    moments pass writes (passes "volume_moments"), what the surface-geometry passes of the
+    continuum surface force add (physics.csf), and every reader takes from it."""
 
     gradient: int  # the colour gradient g_i: dim columns from here
     div_r: int  # div r_i
     correction: int  # the kernel correction B_i: dim^2 columns from here
     velocity_gradient: int  # grad v_i: dim^2 columns from here, where the scheme reads it
+    surface: int  # the surface geometry: unit normal (dim), weight, depth, curvature, where read
     width: int  # the columns the moments fill
 
 
-def moment_columns(dim, velocity_gradient):
-    """The layout of the moments buffer: g_i, div r_i, B_i [, grad v_i]."""
+SURFACE_COLUMNS_BEYOND_NORMAL = 3  # the surface weight, depth and curvature after the normal
+
+
+def moment_columns(dim, velocity_gradient, surface=False):
+    """The layout of the moments buffer: g_i, div r_i, B_i [, grad v_i] [, the surface geometry]."""
     grad_v = dim + 1 + dim * dim
-    return MomentColumns(gradient=0, div_r=dim, correction=dim + 1, velocity_gradient=grad_v,
-                         width=grad_v + (dim * dim if velocity_gradient else 0))
+    surface_col = grad_v + (dim * dim if velocity_gradient else 0)
+    return MomentColumns(gradient=0, div_r=dim, correction=dim + 1, velocity_gradient=grad_v, surface=surface_col,
+                         width=surface_col + (dim + SURFACE_COLUMNS_BEYOND_NORMAL if surface else 0))
+
+
+def moment_layout(features):
+    """The moments buffer's layout for a feature set."""
+    return moment_columns(features.dim, features.velocity_gradient, features.tension.surface_geometry)
 
 
 def reorder_columns(dim):
@@ -82,7 +93,7 @@ class Work(NamedTuple):
     cell: np.ndarray  # int32 cell of each row after the sort
     order: np.ndarray  # int32 sorted row -> previous row
     cell_start: np.ndarray  # first row of each cell, then of the parking bin of removed particles (n_cells + 2)
-    moments: np.ndarray  # (N, moments_buffer_columns): g_i, div r_i, B_i [, grad v_i] (MomentColumns); from the
+    moments: np.ndarray  # (N, moments_buffer_columns): g_i, div r_i, B_i [, grad v_i] [, surface] (MomentColumns); from the
     # sort to the moments pass the reorder's gather buffer, and Shepard's densities
     nbr: np.ndarray  # (threads, LISTS, capacity) per-thread neighbour lists
     blocks: np.ndarray  # (n_blocks, 6) the cell blocks of the each-pair-once passes (grid.block_schedule) ...
@@ -96,9 +107,9 @@ class Work(NamedTuple):
         return self.blocks, self.colour_start, self.block_owner
 
 
-def moments_buffer_columns(dim, velocity_gradient):
+def moments_buffer_columns(features):
     """Columns of the moments buffer: the moments, or the reorder's gather, whichever is wider."""
-    return max(moment_columns(dim, velocity_gradient).width, reorder_columns(dim))
+    return max(moment_layout(features).width, reorder_columns(features.dim))
 
 
 def bytes_per_particle(dim, features):
@@ -108,7 +119,7 @@ def bytes_per_particle(dim, features):
     moments buffer."""
     checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1 + 1
     half_step = 0 if features.verlet else 8 * dim + 8
-    return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * moments_buffer_columns(dim, features.velocity_gradient)
+    return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * moments_buffer_columns(features)
 
 
 def neighbour_capacity(most_per_cell, dim):
@@ -177,7 +188,7 @@ class State:
             cell=np.zeros(n, np.int32),
             order=np.zeros(n, np.int32),
             cell_start=np.zeros(grid.n_cells + 2, np.int64),
-            moments=np.zeros((n, moments_buffer_columns(dim, features.velocity_gradient))),
+            moments=np.zeros((n, moments_buffer_columns(features))),
             nbr=np.zeros((nb.config.NUMBA_NUM_THREADS, LISTS, capacity), np.int64),
             blocks=blocks,
             colour_start=colour_start,

@@ -256,27 +256,61 @@ def laplace_metrics(path, case):
 
 def oscillation_metrics(path, case):
     """Period and decay of the mode-2 deformation s(t) = <(x-xc)^2 - (y-yc)^2>."""
-    ts, ss = [], []
+    ts, ss, total, kinetic = [], [], [], []
     for t, f in frames(path):
         fl = _fluid(f)
         d = f["x"][fl] - _droplet_centroid(f, fl)
         m = f["m"][fl]
         ts.append(t)
         ss.append(float(m @ (d[:, 0] ** 2 - d[:, 1] ** 2) / m.sum()))
+        total.append(f["attrs"]["total_energy"])
+        kinetic.append(f["attrs"]["kinetic_energy"])
     ts, ss = np.asarray(ts), np.asarray(ss)
     ss = ss - ss[0]  # the lattice's own anisotropy is not deformation
     drop = case.droplets[0]
     theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius,
                                      case.dimension)
-    out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist()}
+    out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist(),
+           # the largest rise of kinetic + elastic + surface energy, against the initial kinetic energy
+           "energy_growth": (max(total) - total[0]) / kinetic[0] if kinetic[0] > 0 else math.nan,
+           "viscous_decay_theory": ref.droplet_viscous_decay(2, case.physics.viscosity / case.physics.rho0, drop.radius,
+                                                             case.dimension)}
     fit = fit_damped_oscillation(ts, ss, 2.0 * math.pi / theory)
     out.update(fit)
+    # s = <x^2 - y^2> of a disc stretched by (1 + e, 1 - e) is R^2 e: e, the surface's relative amplitude
+    out["amplitude_over_radius"] = fit["amplitude"] / drop.radius ** 2 if case.dimension == 2 else math.nan
     out["periods_recorded"] = periods_recorded(fit, ts[-1] - ts[0])
     if is_oscillation(fit, ts[-1] - ts[0]):
         out["period_error"] = abs(fit["period"] / theory - 1.0)
     else:  # noise or a drift, not a mode-2 oscillation: no period to compare
         out["period_error"] = math.inf
     return out
+
+
+def fit_circle(x):
+    """(centre, radius) of the least-squares circle through the points x (N, 2) (Kasa's fit)."""
+    a = np.column_stack([2.0 * x[:, 0], 2.0 * x[:, 1], np.ones(len(x))])
+    b = np.sum(x * x, axis=1)
+    (cx, cy, c), *_ = np.linalg.lstsq(a, b, rcond=None)
+    return np.array([cx, cy]), float(math.sqrt(c + cx * cx + cy * cy))
+
+
+def contact_angle_metrics(path, case):
+    """The static contact angle of a drop on the floor: the circle fitted to the flagged
+    free-surface particles more than 2h above the floor, its radius taken half a spacing
+    beyond them (the surface lies there), gives cos(theta) = -y_c / rho (theta through the
+    liquid), from the last frame; with the prescribed floor angle and the largest speed."""
+    t, f = list(frames(path))[-1]
+    up = case.vertical
+    surface = _fluid(f) & (f["surface"] > 0) & (f["x"][:, up] > 2.0 * case.h)
+    centre, radius = fit_circle(f["x"][surface][:, [0, up]])
+    radius += 0.5 * case.lattice.spacing
+    angle = math.degrees(math.acos(max(-1.0, min(1.0, -centre[1] / radius))))
+    prescribed = case.tank.contact_angle_floor
+    fl = _fluid(f)
+    return {"contact_angle": angle, "prescribed_angle": prescribed, "angle_error_deg": abs(angle - prescribed),
+            "cap_radius": radius, "surface_particles": int(np.count_nonzero(surface)),
+            "max_speed_end": float(np.max(np.linalg.norm(f["v"][fl], axis=1))), "t": t}
 
 
 def elliptical_drop_metrics(path, case):
@@ -457,6 +491,12 @@ CASES = {
         _res([0.01, 0.0075, 0.005]),
         schemes=SURFACE_TENSION_MODELS,
         description="|T / T_theory - 1| for mode 2"),
+    "sessile_drop": ValidationCase(
+        "sessile_drop", "validation/sessile_drop.toml", contact_angle_metrics, "angle_error_deg", 3.0,
+        _res([0.01, 0.004]),  # the cap's radius over dx: 11 to 17, and 22 to 43
+        schemes={f"{angle} deg": [f"tank.contact_angle={angle}"] for angle in (60, 90, 120)},
+        description="|theta - theta_wall| in degrees, the circle fitted to the free surface away from the floor",
+        extra=("contact_angle", "max_speed_end")),
     "elliptical_drop": ValidationCase(
         "elliptical_drop", "validation/elliptical_drop.toml", elliptical_drop_metrics, "semi_major_error_end",
         0.02, _res([0.01, 0.005, 0.0025]),  # R/dx = 10, 20, 40

@@ -18,7 +18,7 @@ from numba.extending import overload
 
 from .jit import JIT_OPTIONS, term
 
-__all__ = ["load", "store", "add_into", "zeros", "take", "add", "sub", "scale", "axpy", "dot", "norm2", "wrap_separation"]
+__all__ = ["load", "load_at", "store", "add_into", "zeros", "take", "add", "sub", "scale", "axpy", "dot", "norm2", "wrap_separation"]
 
 
 def _length(t, name):
@@ -47,6 +47,19 @@ def _load(a, i, dim):
     if n == 2:
         return lambda a, i, dim: (a[i, 0], a[i, 1])
     return lambda a, i, dim: (a[i, 0], a[i, 1], a[i, 2])
+
+
+def load_at(a, i, col, dim):
+    """Columns col .. col + dim - 1 of row i of `a` as a tuple."""
+    return tuple(float(a[i, col + k]) for k in range(dim))
+
+
+@overload(load_at, prefer_literal=True, jit_options=JIT_OPTIONS)
+def _load_at(a, i, col, dim):
+    n = _literal_dim(dim, "load_at")
+    if n == 2:
+        return lambda a, i, col, dim: (a[i, col], a[i, col + 1])
+    return lambda a, i, col, dim: (a[i, col], a[i, col + 1], a[i, col + 2])
 
 
 def store(a, i, v):

@@ -561,6 +561,7 @@ def test_a_surface_tension_the_start_cannot_hold_is_refused(splash_text):
         assert "\n" not in str(info.value) and str(info.value).startswith("splash.toml: ")
 
     refused(r"cohesion pressure \(from physics\.surface_tension = 1e\+308\) is inf Pa.*"
-            r"outside the run's sane bounds 0\.7 to 1\.5 rho0", ["physics.surface_tension=1e308"])
+            r"outside the run's sane bounds 0\.7 to 1\.5 rho0", ["physics.surface_tension=1e308",
+                                                                  "physics.surface_tension_model=pairwise"])
     refused(r"droplet\[0\]: its equilibrium start pressure .* is 6\.25e\+06 Pa, which needs rho = 1653\.49",
             ["physics.surface_tension=1e6", "physics.surface_tension_model=csf"])

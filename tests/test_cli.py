@@ -86,7 +86,7 @@ def test_check_prints_the_plan():
     assert "declumping 2, shifting off" in r.output and "free-slip walls; verlet at CFL 0.6" in r.output
     r = invoke("check", SPLASH, "--set", "physics.surface_tension_model=csf")
     assert r.exit_code == 0, r.output
-    assert "csf (applies 0.139776 N/m with its free-surface factor)" in r.output  # 1.92 sigma
+    assert "sigma = 0.0728 N/m, csf (consistent with the pressure force)" in r.output
     # the paper's drop: D = 0.32 m at U = sqrt(2 g 0.68 m) = 3.653 m/s
     assert ("capillarity   droplet[0]: L = 0.32 m, U = 3.653 m/s -> We 5.86e+04, Bo 1.38e+04, "
             "Oh 0 (no viscosity set), Fr 4.25; surface tension negligible next to inertia and gravity") in r.output

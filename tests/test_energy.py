@@ -67,16 +67,16 @@ def test_verlet_keeps_the_energy_the_predictor_corrector_gains_at_a_large_step(t
 
 
 def test_csf_surface_energy_is_sigma_times_the_perimeter(tmp_path):
-    """The CSF term of the budget, f sigma sum V |g|, is sigma times the droplet's perimeter
-    2 pi R to within 10 % on the initial lattice (measured 0.935 at R/dx = 10): the one-sided
-    colour gradient integrates to 0.487 of the length there, and f = 1.92 was set on forces."""
+    """The CSF term of the budget, 2 sigma sum V |g|, is sigma times the droplet's perimeter
+    2 pi R to within 5 % on the initial lattice (measured 0.974 at R/dx = 10): the one-sided
+    colour gradient integrates to 0.487 of the jump there."""
     # the feature set of tests/test_csf.py (the default scheme, laminar viscosity), compiled there anyway
     case = parse_case(droplet_case(2.0, "csf", 0.01, 0.6, "verlet"),
                       overrides=["physics.scheme=riemann-reconstructed", "physics.declumping=1", "physics.viscosity=0.2"])
     sim = Simulation.from_case(case, out_dir=tmp_path)
     sim.initialise()
     e = sim.energies()
-    assert e["surface_energy"] == pytest.approx(2.0 * 2 * math.pi * 0.1, rel=0.10)
+    assert e["surface_energy"] == pytest.approx(2.0 * 2 * math.pi * 0.1, rel=0.05)
     assert e["total_energy"] == pytest.approx(sum(e[k] for k in ("kinetic_energy", "potential_energy",
                                                                  "elastic_energy", "surface_energy")))
 

@@ -16,7 +16,7 @@ import pytest
 
 from sphnb.options import FLUID
 from sphnb.solver import Simulation
-from sphnb.state import moment_columns
+from sphnb.state import moment_layout
 
 from conftest import COARSE_SPLASH, case_from
 
@@ -75,7 +75,7 @@ def test_each_pair_once_matches_the_gather_passes(name, tmp_path):
     S = it.fields(P, W)
     sched = W.schedule
     if sim.features.volume_moments:
-        moments = moment_columns(s.dim, sim.features.velocity_gradient).width  # the rest is the reorder's scratch
+        moments = moment_layout(sim.features).width  # the rest is the reorder's scratch
         passes.volume_moments(S, prm, g, (W.moments,), W.nbr)
         gather = W.moments[:, :moments].copy()
         passes.moments_once(S, prm, g, (W.moments,), W.nbr, sched)

@@ -25,7 +25,7 @@ def blob(scheme):
     return case_text("blob", tank={"width": 1.0, "height": 1.0}, lattice=SQUARE_LATTICE, smoothing={"ratio": 1.5},
                      fluid=[{"lower": [0.3, 0.3], "upper": [0.7, 0.7], "hydrostatic": False}],
                      physics={"gravity": [0.0, 0.0], "c0": 20.0, "scheme": scheme, "alpha": 0.05, "beta": 0.1,
-                              "viscosity": 0.01, "surface_tension": 0.5, "xsph": 0.5, "shepard_interval": 7},
+                              "viscosity": 0.01, "surface_tension": 0.5, "surface_tension_model": "pairwise", "xsph": 0.5, "shepard_interval": 7},
                      time={"end": 0.02}, output={"energy": True})
 
 

@@ -138,8 +138,37 @@ def test_dam_break_target_classic(tmp_path):
 @pytest.mark.slow
 def test_laplace_target_csf(tmp_path):
     """R/dx = 15, CSF, against the flat slab over the second half of 2 s: the sigma error within
-    2 % (docs/validation.md gives 1.3, 3.5 and 9.3 % at R/dx = 15, 30 and 60)."""
-    assert at("laplace", "csf", "dx=0.01", tmp_path)["sigma_error"] < 0.02
+    1.5 % (measured 1.09 %; 0.95 % at R/dx = 30), the spurious speed within 1.5 % of the
+    capillary speed (measured 1.1 %)."""
+    m = at("laplace", "csf", "dx=0.01", tmp_path)
+    assert m["sigma_error"] < 0.015 and m["spurious_speed"] < 0.015 * m["capillary_speed"]
+
+
+def test_mode2_droplet_coarse(tmp_path):
+    """R/dx = 10, CSF, amplitude 12 % of R, five periods: the period within 3.5 % of theory
+    (measured 2.7 %; 1.8 % at R/dx = 20) and the amplitude decaying (fitted rate 0.19 1/s, the
+    viscous one 0.08 1/s): the surface force feeds no growth."""
+    m = coarse("oscillating_droplet", "csf", tmp_path)
+    assert m["period_error"] < 0.035
+    assert 0.10 < m["amplitude_over_radius"] < 0.15 and m["periods_recorded"] > 4.5
+    assert 0.08 < m["decay_rate"] < 0.3
+
+
+def test_sessile_drop_at_90_degrees_coarse(tmp_path):
+    """A drop on a floor of contact angle 90 degrees, no gravity, cap radius 11 spacings: the
+    fitted angle within 5 degrees (measured 93.6)."""
+    m = coarse("sessile_drop", "90 deg", tmp_path)
+    assert m["angle_error_deg"] < 5.0 and m["max_speed_end"] < 0.005
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("angle, low, high", [(60, 65.0, 76.0), (120, 113.0, 121.0)])
+def test_sessile_drop_other_angles_coarse(tmp_path, angle, low, high):
+    """60 and 120 degrees at the coarse spacing settle at 71.3 and 117.2 degrees (the 60 degree
+    drop misses its angle by 11 degrees: docs/validation.md, "Sessile drop"); these bounds catch
+    a change either way."""
+    m = coarse("sessile_drop", f"{angle} deg", tmp_path)
+    assert low < m["contact_angle"] < high
 
 
 @pytest.mark.slow

@@ -166,6 +166,33 @@ def _inverse(m):
     return impl3
 
 
+def determinant(m):
+    """det m of a flat 2 x 2 or 3 x 3 matrix."""
+    if len(m) == 4:
+        return m[0] * m[3] - m[1] * m[2]
+    return m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6]) + m[2] * (m[3] * m[7] - m[4] * m[6])
+
+
+@overload(determinant, jit_options=JIT_OPTIONS)
+def _determinant(m):
+    if _count(m, "determinant") == 4:
+        return lambda m: m[0] * m[3] - m[1] * m[2]
+    return lambda m: (m[0] * (m[4] * m[8] - m[5] * m[7]) - m[1] * (m[3] * m[8] - m[5] * m[6])
+                      + m[2] * (m[3] * m[7] - m[4] * m[6]))
+
+
+def trace(m):
+    """The trace of a flat 2 x 2 or 3 x 3 matrix."""
+    return m[0] + m[3] if len(m) == 4 else m[0] + m[4] + m[8]
+
+
+@overload(trace, jit_options=JIT_OPTIONS)
+def _trace(m):
+    if _count(m, "trace") == 4:
+        return lambda m: m[0] + m[3]
+    return lambda m: m[0] + m[4] + m[8]
+
+
 @jit
 def support_weight(div_r, dim):
     """w of the blend: 0 at the free-surface test, 1 where the support is full."""

@@ -7,8 +7,9 @@ module of its own) gives:
     cohesion_pressure    the equation-of-state pressure a body at rest needs beyond its
                          Laplace pressure sigma (d - 1) / R (sphnb.scene's equilibrium start)
     momentum_terms       the term records it adds to the momentum pass (sphnb.scheme)
-    force_pass           a pass of its own that adds to dv/dt after the momentum pass
+    force_passes         passes of its own after the momentum pass, the last adding to dv/dt
     needs_moments        whether its terms read the moments pass (the colour gradient)
+    surface_geometry     whether its passes keep a surface geometry in the moments buffer
     surface_energy       its term of the energy budget (sphnb.diagnostics)
     virial_pressure      its share of the mechanical pressure beyond the equation of state's
     describe             its line in `sphnb check`
@@ -27,10 +28,7 @@ class SurfaceTension:
 
     choice = None
     needs_moments = False
-
-    def applied_sigma(self, sigma):
-        """The surface tension the model applies at a free surface (N/m)."""
-        return sigma
+    surface_geometry = False
 
     def strength(self, case):
         """The pair strength s (force per pair; per unit depth in 2-D), 0 but for the pairwise model."""
@@ -42,7 +40,7 @@ class SurfaceTension:
 
     def time_step_limits(self, case, fluid_mass, strength):
         ph = case.physics
-        return {"capillary": capillary_limit(ph.rho0, case.h, self.applied_sigma(ph.surface_tension)),
+        return {"capillary": capillary_limit(ph.rho0, case.h, ph.surface_tension),
                 "pair stiffness": math.inf}
 
     def cohesion_pressure(self, case):
@@ -59,8 +57,10 @@ class SurfaceTension:
     def momentum_terms(self, dim):
         return []
 
-    def force_pass(self, dim, present):
-        return None
+    def force_passes(self, features, present, columns):
+        """The PassSpecs of its own passes for a feature set, in the order they run
+        (sphnb.state.MomentColumns `columns` gives where the moments buffer holds what)."""
+        return ()
 
     def surface_energy(self, state, prm, passes, grid):
         return 0.0

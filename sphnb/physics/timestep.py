@@ -4,12 +4,11 @@ The step is the smallest of
     acoustic        cfl h / (c_max + |v|_max)
     force           0.25 sqrt(h / |a|_max)
     viscous         0.125 h^2 / nu
-    capillary       0.25 sqrt(rho0 h^3 / (2 pi sigma_applied))
+    capillary       0.25 sqrt(rho0 h^3 / (2 pi sigma))
     pair stiffness  0.25 sqrt(m / (k N_R)),  k = 3 pi s / (2R),  N_R = pi R^2 / particle area
                     (4/3 pi R^3 / particle volume in 3-D)
 The first two change every step and are evaluated in compiled code; the others are fixed
-for a run. sigma_applied is the surface tension the force actually applies (for CSF the
-free-surface factor times sigma).
+for a run.
 """
 import math
 
@@ -34,10 +33,10 @@ def viscous_limit(h, nu):
     return 0.125 * h * h / nu if nu > 0.0 else math.inf
 
 
-def capillary_limit(rho0, h, sigma_applied):
-    if not sigma_applied > 0.0:
+def capillary_limit(rho0, h, sigma):
+    if not sigma > 0.0:
         return math.inf
-    return 0.25 * math.sqrt(rho0 * h * h * h / (2.0 * math.pi * sigma_applied))  # h * h * h: inf, not OverflowError
+    return 0.25 * math.sqrt(rho0 * h * h * h / (2.0 * math.pi * sigma))  # h * h * h: inf, not OverflowError
 
 
 def pair_stiffness_limit(strength, range_r, particle_area, mass, dim=2):
