@@ -99,7 +99,7 @@ def same_state(a, b):
 SHARED_COMPILES = {
     "test_riemann.py": "reconstructed-box", "test_diffusion.py": "reconstructed-box",
     "test_health.py": "taylor-green-box", "test_shifting.py": "taylor-green-box",
-    "test_csf.py": "csf-droplet", "test_energy.py": "csf-droplet",
+    "test_csf.py": "csf-droplet", "test_energy.py": "csf-droplet", "test_gates.py": "csf-droplet",
     "test_three_d.py": "splash-3d", "test_pictures_3d.py": "splash-3d",
 }
 
