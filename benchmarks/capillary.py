@@ -8,7 +8,7 @@ Gates (no run): sigma from the balance pressure of a ring droplet (R = 0.1 m, h 
 R/dx = 15 to 120, still and jittered by 0.05 dx; sigma from the slope of that pressure against
 1/R over R = 0.1, 0.15 and 0.2 m; the mode-2 stiffness omega^2 against 6 sigma / (rho R^3).
 Runs (one thread each, --jobs at a time): the validation cases `laplace` (two radii, two sigma), `oscillating_droplet`
-(mode 2 at 12 to 13 % amplitude over five periods, and with mu = 1.6 Pa s for the viscous decay),
+(mode 2 at 12 to 13 % amplitude over five periods, with mu = 1.6 Pa s for the viscous decay, and mode 3),
 `sessile_drop` (60, 90, 120 degrees), and the 3-D `laplace_3d` and `oscillating_droplet_3d`. With --reuse a run whose directory holds a finished
 run file is analysed, not run again; a run the energy monitor stops is analysed up to its stop.
 Prints the tables and writes JSON.
@@ -31,6 +31,10 @@ from sphnb.case import load_case  # noqa: E402
 from sphnb.output import list_frames  # noqa: E402
 
 RADIUS = 0.1
+# mode 3 instead of mode 2: its potential flow at 0.186 m/s on the surface (an amplitude of 12 to 13 % of R),
+# five periods of 0.406 s
+MODE_3 = ["droplet.0.velocity_gradient=[[0,0],[0,0]]", "droplet.0.mode=3", "droplet.0.mode_speed=0.186",
+          "time.end=2.1"]
 RUNS = [  # (validation case, label, overrides), the longest first
     ("laplace", "R=0.1 sigma=1 R/dx=30", ["lattice.spacing=0.0033333", "droplet.0.radius=0.1"]),
     ("oscillating_droplet", "R/dx=40", ["lattice.spacing=0.0025"]),
@@ -45,6 +49,8 @@ RUNS = [  # (validation case, label, overrides), the longest first
     ("oscillating_droplet", "R/dx=10", ["lattice.spacing=0.01"]),
     ("oscillating_droplet", "R/dx=20", ["lattice.spacing=0.005"]),
     ("oscillating_droplet", "R/dx=20 mu=1.6", ["lattice.spacing=0.005", "physics.viscosity=1.6"]),
+    ("oscillating_droplet", "mode 3 R/dx=10", ["lattice.spacing=0.01"] + MODE_3),
+    ("oscillating_droplet", "mode 3 R/dx=20", ["lattice.spacing=0.005"] + MODE_3),
     ("sessile_drop", "60 deg dx=0.01", ["lattice.spacing=0.01", "tank.contact_angle=60"]),
     ("sessile_drop", "90 deg dx=0.01", ["lattice.spacing=0.01", "tank.contact_angle=90"]),
     ("sessile_drop", "120 deg dx=0.01", ["lattice.spacing=0.01", "tank.contact_angle=120"]),
@@ -110,15 +116,16 @@ def _one_thread_row(args):
     return run_row(*args)
 
 
-def run_rows(out, reuse, jobs):
-    """Every run of RUNS, `jobs` at a time, one thread each."""
+def run_rows(out, reuse, jobs, only=None):
+    """The runs of RUNS (those whose label contains `only`, if given), `jobs` at a time, one thread each."""
     import multiprocessing
     from concurrent.futures import ProcessPoolExecutor
 
     rows = []
     # fresh interpreters: a fork of a process whose numba threads have run is unsafe
     with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        for row in pool.map(_one_thread_row, [(n, l, o, out, reuse) for n, l, o in RUNS]):
+        chosen = [(n, l, o, out, reuse) for n, l, o in RUNS if only is None or only in l]
+        for row in pool.map(_one_thread_row, chosen):
             rows.append(row)
             print(json.dumps(row, default=float), flush=True)
     return rows
@@ -164,6 +171,8 @@ def main():
     ap.add_argument("--reuse", action="store_true", help="analyse finished runs in OUT instead of running them")
     ap.add_argument("--json", default=None)
     ap.add_argument("--jobs", type=int, default=2, help="runs at a time, one thread each")
+    ap.add_argument("--only", default=None, metavar="TEXT",
+                    help="run only the runs whose label contains TEXT, replacing their rows in an existing JSON")
     ap.add_argument("--plot", default=None, help="write the Laplace error against wall time to this PNG")
     ap.add_argument("--record", default=str(ROOT / "docs" / "validation" / "validation.json"),
                     help="a validation record whose pairwise Laplace runs the plot adds")
@@ -172,7 +181,13 @@ def main():
     table(["R/dx", "sigma (ring)", "sigma (jittered 0.05 dx)", "jitter moves it", "sigma (slope, R/dx from)",
                  "mode-2 omega^2 / theory"], result["gates"])
     if not a.gates_only:
-        result["runs"] = run_rows(Path(a.out), a.reuse, a.jobs)
+        result["runs"] = run_rows(Path(a.out), a.reuse, a.jobs, a.only)
+        target = Path(a.json or Path(a.out) / "capillary.json")
+        if a.only is not None and target.exists():  # the other runs' rows as they were
+            new = {(r["case"], r["run"]) for r in result["runs"]}
+            kept = [r for r in json.loads(target.read_text()).get("runs", []) if (r["case"], r["run"]) not in new]
+            order = {(n, l): k for k, (n, l, _) in enumerate(RUNS)}
+            result["runs"] = sorted(kept + result["runs"], key=lambda r: order.get((r["case"], r["run"]), len(RUNS)))
         laplace = ["sigma_recovered", "sigma_error", "spurious_speed", "capillary_speed"]
         mode2 = ["period_error", "amplitude_over_radius", "periods_recorded", "decay_rate", "viscous_decay_theory",
                  "energy_growth"]

@@ -462,6 +462,9 @@ class Droplet:
     velocity: tuple[float, float]
     #: v = velocity + velocity_gradient (x - centre); [[A, 0], [0, -A]] starts a mode-2 oscillation
     velocity_gradient: tuple = ((0.0, 0.0), (0.0, 0.0))
+    #: 2-D: the surface mode n started by its potential flow of surface speed mode_speed (0: none)
+    mode: int = 0
+    mode_speed: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -695,7 +698,7 @@ def _body_speeds(lengths, fluids, droplets, gravity) -> Iterable[tuple[str, floa
         fall = max(bottom - surface, 0.0)
         v2 = sum(v * v for v in drop.velocity)
         yield f"droplet[{i}]", (math.sqrt(v2 + 2.0 * g * fall)
-                                + _matrix_norm(drop.velocity_gradient) * drop.radius)
+                                + _matrix_norm(drop.velocity_gradient) * drop.radius + abs(drop.mode_speed))
 
 
 @dataclasses.dataclass(frozen=True)
@@ -1073,6 +1076,10 @@ def _read_fluid(t: _Table) -> FluidBlock:
 
 
 def _read_droplet(t: _Table) -> Droplet:
+    mode = t.read("mode")
+    if mode == 1 or (mode and t.dim == 3):
+        t.fail(f"{t.key('mode')} = {mode}: a surface mode is 2 or more, and a 2-D droplet's only "
+               "(start a 3-D mode 2 with velocity_gradient)")
     return t.build(Droplet)
 
 

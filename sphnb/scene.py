@@ -194,6 +194,16 @@ def linear_velocity(v0, gradient, centre, p):
     return np.asarray(v0, float) + (p - np.asarray(centre, float)) @ g.T
 
 
+def mode_velocity(mode, speed, radius, centre, p):
+    """The potential flow of surface mode n about a 2-D droplet's centre: the gradient of
+    r^n cos(n theta), scaled to the speed U at r = R: U (r/R)^(n-1) (cos (n-1) theta, -sin (n-1) theta)."""
+    d = p - np.asarray(centre, float)
+    r = np.hypot(d[:, 0], d[:, 1])
+    theta = np.arctan2(d[:, 1], d[:, 0])
+    scale = speed * (r / radius) ** (mode - 1)
+    return np.column_stack([scale * np.cos((mode - 1) * theta), -scale * np.sin((mode - 1) * theta)])
+
+
 def taylor_green_velocity(amplitude, lower, width, p):
     """u = -A cos(kx) sin(ky), v = A sin(kx) cos(ky) with k = 2 pi / width (docs/validation.md),
     x and y measured from the block's lower corner."""
@@ -311,7 +321,10 @@ def build_scene(case):
     for drop in case.droplets:
         p = droplet_particles(case, drop)
         xs.append(p)
-        vs.append(linear_velocity(drop.velocity, drop.velocity_gradient, drop.centre, p))
+        v = linear_velocity(drop.velocity, drop.velocity_gradient, drop.centre, p)
+        if drop.mode:
+            v = v + mode_velocity(drop.mode, drop.mode_speed, drop.radius, drop.centre, p)
+        vs.append(v)
         rhos.append(np.full(len(p), droplet_density(case, drop)))
     x = np.concatenate(xs)
     if case.lattice.perturbation > 0.0:  # a disordered start (stress tests), reproducible by seed

@@ -217,6 +217,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
         Key("velocity", "vector", (0.0, 0.0), "initial velocity (m/s)"),
         Key("velocity_gradient", "matrix", _ZERO_MATRIX,
             "v = velocity + G (x - centre); [[A, 0], [0, -A]] starts a mode-2 oscillation"),
+        Key("mode", "integer", 0, "2-D: start the surface mode n >= 2 with the potential flow "
+            "v = U (r/R)^(n-1) (cos (n-1) theta, -sin (n-1) theta) about the centre, added to the velocity; "
+            "0: none", NON_NEGATIVE, note="2-D only; not 1"),
+        Key("mode_speed", "number", 0.0, "U of the mode's flow: its speed at the surface (m/s)"),
     ),
     "probe": (
         Key("name", "string", REQUIRED, "names the stored values `probe.<name>.p`, `.u`, `.v`", note=_NAME_RULE),

@@ -255,30 +255,33 @@ def laplace_metrics(path, case):
 
 
 def oscillation_metrics(path, case):
-    """Period and decay of the mode-2 deformation s(t) = <(x-xc)^2 - (y-yc)^2>."""
+    """Period and decay of the mode-n deformation s(t) = <r^n cos(n theta)> about the centroid
+    (n = the droplet's `mode`, 2 when it has none: s = <(x-xc)^2 - (y-yc)^2>)."""
+    drop = case.droplets[0]
+    n = drop.mode or 2
     ts, ss, total, kinetic = [], [], [], []
     for t, f in frames(path):
         fl = _fluid(f)
         d = f["x"][fl] - _droplet_centroid(f, fl)
         m = f["m"][fl]
         ts.append(t)
-        ss.append(float(m @ (d[:, 0] ** 2 - d[:, 1] ** 2) / m.sum()))
+        r_n_cos = np.real((d[:, 0] + 1j * d[:, 1]) ** n)  # r^n cos(n theta)
+        ss.append(float(m @ r_n_cos / m.sum()))
         total.append(f["attrs"]["total_energy"])
         kinetic.append(f["attrs"]["kinetic_energy"])
     ts, ss = np.asarray(ts), np.asarray(ss)
     ss = ss - ss[0]  # the lattice's own anisotropy is not deformation
-    drop = case.droplets[0]
-    theory = ref.droplet_mode_period(2, case.physics.surface_tension, case.physics.rho0, drop.radius,
+    theory = ref.droplet_mode_period(n, case.physics.surface_tension, case.physics.rho0, drop.radius,
                                      case.dimension)
-    out = {"period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist(),
+    out = {"mode": n, "period_theory": theory, "deformation_t": ts.tolist(), "deformation": ss.tolist(),
            # the largest rise of kinetic + elastic + surface energy, against the initial kinetic energy
            "energy_growth": (max(total) - total[0]) / kinetic[0] if kinetic[0] > 0 else math.nan,
-           "viscous_decay_theory": ref.droplet_viscous_decay(2, case.physics.viscosity / case.physics.rho0, drop.radius,
+           "viscous_decay_theory": ref.droplet_viscous_decay(n, case.physics.viscosity / case.physics.rho0, drop.radius,
                                                              case.dimension)}
     fit = fit_damped_oscillation(ts, ss, 2.0 * math.pi / theory)
     out.update(fit)
-    # s = <x^2 - y^2> of a disc stretched by (1 + e, 1 - e) is R^2 e: e, the surface's relative amplitude
-    out["amplitude_over_radius"] = fit["amplitude"] / drop.radius ** 2 if case.dimension == 2 else math.nan
+    # s = <r^n cos n theta> of a disc whose surface is R (1 + e cos n theta) is e R^n: e, the relative amplitude
+    out["amplitude_over_radius"] = fit["amplitude"] / drop.radius ** n if case.dimension == 2 else math.nan
     out["periods_recorded"] = periods_recorded(fit, ts[-1] - ts[0])
     if is_oscillation(fit, ts[-1] - ts[0]):
         out["period_error"] = abs(fit["period"] / theory - 1.0)

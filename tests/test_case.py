@@ -565,3 +565,27 @@ def test_a_surface_tension_the_start_cannot_hold_is_refused(splash_text):
                                                                   "physics.surface_tension_model=pairwise"])
     refused(r"droplet\[0\]: its equilibrium start pressure .* is 6\.25e\+06 Pa, which needs rho = 1653\.49",
             ["physics.surface_tension=1e6", "physics.surface_tension_model=csf"])
+
+
+def test_a_mode_two_start_is_the_linear_velocity_field():
+    """droplet.mode = 2 with surface speed U starts the flow G (x - centre), G = [[U/R, 0], [0, -U/R]],
+    that velocity_gradient gives; mode 3 has speed U all round the surface; mode 1 and a 3-D
+    mode are refused."""
+    import numpy as np
+
+    from conftest import case_from
+    from sphnb.scene import build_scene
+
+    base = ["physics.surface_tension=10"]
+    by_mode = build_scene(case_from("validation/oscillating_droplet", *base, "droplet.0.velocity_gradient=[[0,0],[0,0]]",
+                                    "droplet.0.mode=2", "droplet.0.mode_speed=0.05"))
+    linear = build_scene(case_from("validation/oscillating_droplet", *base,
+                                   "droplet.0.velocity_gradient=[[0.5,0],[0,-0.5]]"))
+    assert np.allclose(by_mode.v, linear.v, rtol=0, atol=1e-15)
+    three = build_scene(case_from("validation/oscillating_droplet", *base, "droplet.0.velocity_gradient=[[0,0],[0,0]]",
+                                  "droplet.0.mode=3", "droplet.0.mode_speed=0.2"))
+    r = np.linalg.norm(three.x - np.array([0.3, 0.3]), axis=1)
+    outer = r > 0.1 - 0.006
+    assert np.allclose(np.linalg.norm(three.v[outer], axis=1), 0.2 * (r[outer] / 0.1) ** 2)
+    with pytest.raises(CaseError, match=r"droplet\[0\]\.mode = 1"):
+        case_from("validation/oscillating_droplet", "droplet.0.mode=1")
