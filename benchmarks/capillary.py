@@ -23,7 +23,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from common import print_table, write_json  # noqa: E402
+from common import figure, print_table, save_figure, write_json  # noqa: E402
 
 from sphnb import gates  # noqa: E402
 from sphnb import validation as V  # noqa: E402
@@ -134,12 +134,7 @@ def run_rows(out, reuse, jobs, only=None):
 def plot_laplace(runs, record, path):
     """The Laplace error against wall time: CSF from these runs (sigma = 1 N/m, R = 0.15 m),
     the pairwise variants from a validation record (`sphnb validate laplace`'s validation.json)."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.2))
+    fig, ax = figure()
     csf = [r for r in runs if r["case"] == "laplace" and r["run"].startswith("R=0.15 sigma=1") and r["status"] == "ok"]
     ax.loglog([r["wall_s"] for r in csf], [r["sigma_error"] for r in csf], "o-", label="csf")
     if record is not None:
@@ -147,13 +142,8 @@ def plot_laplace(runs, record, path):
         for scheme in sorted({r["scheme"] for r in records if r["case"] == "laplace"} - {"csf"}):
             rows = [r for r in records if r["case"] == "laplace" and r["scheme"] == scheme and r["status"] == "ok"]
             ax.loglog([r["wall_s"] for r in rows], [r["error"] for r in rows], "s--", label=scheme)
-    ax.set_xlabel("wall time at one thread (s)")
-    ax.set_ylabel("|sigma recovered / sigma - 1|")
     ax.set_title("static droplet (Laplace), R/dx = 15 to 60")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, ax, path, "wall time at one thread (s)", "|sigma recovered / sigma - 1|")
     print(f"plot: {path}")
 
 

@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
+from common import figure, save_figure  # noqa: E402
 from splash_convergence import analyse, rms_between  # noqa: E402
 
 from sphnb.case import load_case  # noqa: E402
@@ -39,12 +40,7 @@ def overrides_for(spacing, sigma, settings):
 
 
 def plot(rows, path):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(6.4, 4.0))
+    fig, ax = figure((6.4, 4.0))
     for r in rows:
         if "t" not in r:
             continue
@@ -52,12 +48,7 @@ def plot(rows, path):
         ax.plot(t_ms, [1e3 * d for d in r["crater_depth"]],
                 label=f"sigma = {r['sigma']:g} N/m, dx = {1e3 * r['spacing'] / math.sqrt(2):.3g} mm")
     ax.axhline(0.0, color="0.6", lw=0.8)
-    ax.set_xlabel("t - t_contact (ms)")
-    ax.set_ylabel("crater depth on the axis (mm; < 0: jet)")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
+    save_figure(fig, ax, path, "t - t_contact (ms)", "crater depth on the axis (mm; < 0: jet)", dpi=120)
 
 
 def main():

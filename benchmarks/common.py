@@ -41,3 +41,25 @@ def write_json(path, content, indent=1):
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(content, indent=indent, default=float))
     print(f"JSON: {path}")
+
+
+def figure(figsize=(6.4, 4.2)):
+    """(fig, ax) of a new matplotlib figure on the file-only backend."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=figsize)
+
+
+def save_figure(fig, ax, path, xlabel, ylabel, dpi=110):
+    """Label the axes, add the legend, write the figure to `path` and close it."""
+    import matplotlib.pyplot as plt
+
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=dpi)
+    plt.close(fig)
