@@ -207,9 +207,9 @@ def test_oscillation_fit_recovers_a_damped_cosine_and_rejects_a_drift():
 def test_capillary_splash_coarse(tmp_path):
     """configs/capillary_splash.toml (We 62) at 0.14 mm spacing (D/dx = 20) to t = 8 ms, with
     sigma = 0 and water's sigma. The crater depth on the axis at 7.8 ms after contact measured
-    2.44 and 2.74 mm here, against 2.43 and 2.68 mm at 0.1 mm (benchmarks/capillary_splash.py):
-    surface tension deepens the early crater by 0.25 to 0.3 mm at both resolutions. Masses are
-    exact and the energy monitor does not stop either run."""
+    2.44 and 2.66 mm (benchmarks/capillary_splash.py; three runs perturbed at round-off agree to
+    0.01 mm there): surface tension deepens the early crater by 0.22 mm. Masses are exact and the
+    energy monitor does not stop either run."""
     from conftest import case_from
     from sphnb.options import FLUID
     from sphnb.output import read_frame
@@ -226,6 +226,6 @@ def test_capillary_splash_coarse(tmp_path):
         assert f["attrs"]["t"] == pytest.approx(0.008)
         assert float(np.sum(f["m"][f["kind"] == FLUID])) == m0
         depth[sigma] = case.fluids[0].upper[1] - f["attrs"]["gauge.impact.height"]
-    assert depth[0.0] == pytest.approx(2.43e-3, abs=0.15e-3)
-    assert depth[0.0728] == pytest.approx(2.68e-3, abs=0.15e-3)
+    assert depth[0.0] == pytest.approx(2.44e-3, abs=0.1e-3)
+    assert depth[0.0728] == pytest.approx(2.66e-3, abs=0.1e-3)
     assert depth[0.0728] - depth[0.0] > 0.15e-3
