@@ -91,3 +91,19 @@ def test_capillary_time_step_uses_sigma():
     csf = Simulation.from_case(case, out_dir=None)
     h, rho0 = csf.case.h, csf.case.physics.rho0
     assert csf.limits["capillary"] == pytest.approx(0.25 * math.sqrt(rho0 * h ** 3 / (2 * math.pi * SIGMA)), rel=1e-12)
+
+
+def test_mode2_droplet_coarse(tmp_path):
+    """The validation case oscillating_droplet at R/dx = 10 (CSF, amplitude 12 % of R, five
+    periods; its feature set is this file's): the period within 3.5 % of theory (measured 2.7 %;
+    1.8 % at R/dx = 20) and the amplitude decaying (fitted rate 0.19 1/s, the viscous one
+    0.08 1/s): the surface force feeds no growth."""
+    from sphnb.validation import CASES, run_one
+
+    case = CASES["oscillating_droplet"]
+    r = run_one(case, case.resolutions[0], "csf", tmp_path)
+    assert r["status"] == "ok", r["status"]
+    m = r["metrics"]
+    assert m["period_error"] < 0.035
+    assert 0.10 < m["amplitude_over_radius"] < 0.15 and m["periods_recorded"] > 4.5
+    assert 0.08 < m["decay_rate"] < 0.3

@@ -144,16 +144,6 @@ def test_laplace_target_csf(tmp_path):
     assert m["sigma_error"] < 0.015 and m["spurious_speed"] < 0.015 * m["capillary_speed"]
 
 
-def test_mode2_droplet_coarse(tmp_path):
-    """R/dx = 10, CSF, amplitude 12 % of R, five periods: the period within 3.5 % of theory
-    (measured 2.7 %; 1.8 % at R/dx = 20) and the amplitude decaying (fitted rate 0.19 1/s, the
-    viscous one 0.08 1/s): the surface force feeds no growth."""
-    m = coarse("oscillating_droplet", "csf", tmp_path)
-    assert m["period_error"] < 0.035
-    assert 0.10 < m["amplitude_over_radius"] < 0.15 and m["periods_recorded"] > 4.5
-    assert 0.08 < m["decay_rate"] < 0.3
-
-
 def test_sessile_drop_at_90_degrees_coarse(tmp_path):
     """A drop on a floor of contact angle 90 degrees, no gravity, cap radius 11 spacings: the
     fitted angle within 5 degrees (measured 93.6)."""
