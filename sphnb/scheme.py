@@ -30,14 +30,9 @@ from .physics.viscosity import artificial_viscosity_term, laminar_viscosity_term
 from .physics.walls import dummy_wall_state_term, repulsive_wall_term
 from .physics.xsph import xsph_term
 from .state import moment_columns, moment_layout
-from .terms import FINISH_ZERO, FLAG, MATRIX, VECTOR, Channel, Output, PassSpec
+from .terms import FINISH_ZERO, FLAG, MATRIX, VECTOR, Channel, Output, PassSpec, is_fluid
 
 ALL_KINDS = (FLUID, DUMMY_WALL, REPULSIVE_WALL)
-
-
-@inline
-def is_fluid(i, S, prm):
-    return S.kind[i] == FLUID
 
 
 @inline

@@ -34,10 +34,11 @@ share is j's, from the same `q` and `own`, so grad_j W_ji = -q.grad.
 
 A `PassSpec` lists a pass's channels, outputs and terms; sphnb.scheme builds them from the
 compile-time features, and sphnb.compose turns one spec into the gather and the
-each-pair-once loop forms. Nothing here is compiled.
+each-pair-once loop forms. Nothing here is compiled but `is_fluid`, the fluid set's selector.
 """
 from typing import NamedTuple
 
+from .jit import inline
 from .options import DUMMY_WALL, FLUID, REPULSIVE_WALL
 
 # channel shapes: a number, a dim-vector, a flat dim x dim matrix, a 0/1 flag that
@@ -113,6 +114,12 @@ class PassSpec(NamedTuple):
     rest: object = LEAVE
     accepts: object = None
     direct: bool = False
+
+
+@inline
+def is_fluid(i, S, prm):
+    """The `select` of a pass over the fluid particles."""
+    return S.kind[i] == FLUID
 
 
 def needs_of(terms, mirror=False):

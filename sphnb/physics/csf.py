@@ -43,7 +43,7 @@ import numpy as np
 
 from ..jit import inline, term as jit
 from ..options import FLUID, SurfaceTensionModel
-from ..terms import FLUID_AND_WALLS, FLUID_ONLY, LEAVE, MATRIX, SCALAR, VECTOR, Channel, Output, PassSpec, Term
+from ..terms import FLUID_AND_WALLS, FLUID_ONLY, LEAVE, MATRIX, SCALAR, VECTOR, Channel, Output, PassSpec, Term, is_fluid
 from ..vec import axpy, dot, norm2, scale, sub, take, zeros
 from .correction import determinant, inverse, matmul, outer2_axpy, outer_axpy, trace
 from .kernel import wendland_values
@@ -254,11 +254,6 @@ def surface_force_term():
                 finish_own={"colour_grad", "rho"}, needs={"surface_weight", "vol", "w", "curvature"},
                 sums=("kappa_num", "kappa_den"), start=start, pair=pair, reads=("kappa_num", "kappa_den"),
                 writes=("accel",), finish=finish)
-
-
-@inline
-def is_fluid(i, S, prm):
-    return S.kind[i] == FLUID
 
 
 def csf_passes(features, present, columns):
