@@ -1,6 +1,7 @@
 """Numerical stress tests: the stable CFL range, long runs and hard impacts.
 
     python benchmarks/stability.py cfl [--cfl 0.3,0.4,...] [--schemes ...] [--set KEY=VALUE ...]
+                                       [--cases splash:dx=0.02,...]
     python benchmarks/stability.py long        # hydrostatic tank 20 s, splash 10 s
     python benchmarks/stability.py impacts     # fast droplets, strong cohesion, high Mach, disorder
     python benchmarks/stability.py still       # a fluid at rest under pressure: what each scheme stirs up
@@ -52,10 +53,16 @@ def energy_growth(path, case):
     return float((totals.max() - totals[0]) / scale) if scale else math.nan
 
 
-def cfl_sweep(cfls, schemes, out, settings=()):
-    """Every (case, scheme, CFL); `settings` are case overrides added to every run (a variant)."""
+def cfl_sweep(cfls, schemes, out, settings=(), cases=None):
+    """Every (case, scheme, CFL); `settings` are case overrides added to every run (a variant);
+    `cases` (name, resolution label) pairs replace CFL_CASES' resolutions (name alone: all of that
+    case's resolutions in CFL_CASES)."""
     rows = []
-    for name, label, metric, extra in CFL_CASES:
+    chosen = CFL_CASES
+    if cases:
+        by_name = {c[0]: c for c in CFL_CASES}
+        chosen = [(name, label or by_name[name][1], by_name[name][2], by_name[name][3]) for name, label in cases]
+    for name, label, metric, extra in chosen:
         extra = list(extra) + list(settings)
         vcase = CASES[name]
         res = next(r for r in vcase.resolutions if r[0] == label)
@@ -236,6 +243,9 @@ def main():
     ap.add_argument("--schemes", default=",".join(SCHEME_ORDER))
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="cfl: a case override for every run (repeatable), e.g. --set tank.free_slip=true")
+    ap.add_argument("--cases", default=None,
+                    help="cfl: NAME[:LABEL],... of dam_break and splash at a resolution of their validation "
+                         "case, e.g. splash:dx=0.02 (default: dam_break:dx=0.0125,splash:dx=0.04)")
     ap.add_argument("--json", default=None, help="default benchmarks/results/stability_<what>.json")
     a = ap.parse_args()
     a.json = a.json or str(ROOT / f"benchmarks/results/stability_{a.what}.json")
@@ -272,15 +282,17 @@ def main():
         return
     cfls = [float(c) for c in a.cfl.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
-        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp), a.set)
+        cases = [tuple((c.split(":", 1) + [None])[:2]) for c in a.cases.split(",")] if a.cases else None
+        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp), a.set, cases)
     print()
     if a.set:
         print("settings: " + ", ".join(a.set))
     print("| case | scheme | largest stable CFL | " + " | ".join(f"CFL {c:g}" for c in cfls) + " |")
     print("|---|---|---|" + "---|" * len(cfls))
-    for name, label, metric, _ in CFL_CASES:
+    for name, label, metric in sorted({(r["case"], r["resolution"], r["metric"]) for r in rows},
+                                      key=lambda k: [c[0] for c in CFL_CASES].index(k[0])):
         for scheme in a.schemes.split(","):
-            rs = [r for r in rows if r["case"] == name and r["scheme"] == scheme]
+            rs = [r for r in rows if r["case"] == name and r["resolution"] == label and r["scheme"] == scheme]
             # the largest CFL below which every tried value was stable
             limit = max([c for c in cfls if all(r["stable"] for r in rs if r["cfl"] <= c)], default=math.nan)
             cells = [f"{r['value']:.3g}" if r["stable"] else "unstable" for r in rs]

@@ -254,7 +254,10 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "a continuum surface force consistent with the pressure force (colour gradient, curvature; it "
             "passes the [Laplace and mode-2 tests](validation.md#static-droplet-laplace)), or the paper's "
             "pair force", choices=tuple(SurfaceTensionModel)),
-        Key("surface_tension_range", "number", 1.0, "range R of the pair force, in units of h",
+        Key("surface_tension_range", "number", 2.0,
+            "range R of the pair force, in units of h. Pairs rest at R/3, where the force changes sign: "
+            "at 0.43 to 0.61 nearest spacings a free body of pairwise fluid collapses into clumps (the paper's "
+            "R = h rests at 0.61), at 0.75 and more it does not ([validation.md](validation.md#flat-slab-the-pairwise-models-surface-stress))",
             Range(0, 2, lo_open=True)),
         Key("surface_tension_calibration", "choice", Calibration.LATTICE,
             "how the pair strength s is derived from sigma", choices=tuple(Calibration)),

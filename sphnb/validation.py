@@ -254,6 +254,64 @@ def laplace_metrics(path, case):
             "core_particles": int(np.count_nonzero(core)), "t": t}
 
 
+def slab_surface_stress(f, case, strength):
+    """The mechanical surface tension of a flat slab normal to the vertical axis, split into
+    the pair force's share and the SPH pressure force's (Kirkwood & Buff 1949, the virial route):
+
+        sigma = (1 / 2A) sum over pairs i < j of (r_n F_n - <r_t F_t>),
+
+    r = x_i - x_j (nearest periodic image), F the force on i from j, n the slab's normal, <.>
+    the mean over the tangential axes, A the slab's cross-section (its width in 2-D), and two
+    surfaces. The pair force is F(r) e_ij of the pairwise model; the pressure force is
+    -2 V_i V_j p*_ij grad_i W_ij (docs/method.md, "Momentum") with p* = (p_i + p_j) / 2, the
+    interface pressure of a pair at rest. A lattice in equilibrium has the normal stress of
+    its bulk zero, so what remains is the surface's stress. Fluid particles only."""
+    from .physics.kernel import wendland_c2_constant
+    from .physics.pairwise import pair_force_values, pair_range
+
+    fl = _fluid(f)
+    x, p, vol = f["x"][fl], f["p"][fl], f["m"][fl] / f["rho"][fl]
+    dim, up, h = case.dimension, case.vertical, case.h
+    lengths = np.asarray(case.tank.lengths, dtype=float)
+    periodic = np.asarray(case.tank.periodic, dtype=bool)
+    tangential = [a for a in range(dim) if a != up]
+    a_d = wendland_c2_constant(h, dim)
+    r_range = pair_range(case)
+    shares = np.zeros(2)  # pair, pressure: sum over i and j (each pair twice)
+    for i in range(len(x)):
+        d = x[i] - x
+        d -= np.where(periodic, lengths * np.round(d / lengths), 0.0)
+        r = np.sqrt(np.sum(d * d, axis=1))
+        near = (r > 0.0) & (r < max(2.0 * h, r_range))
+        d, r = d[near], r[near]
+        lever = d[:, up] ** 2 - np.mean(d[:, tangential] ** 2, axis=1)  # r_n^2 - <r_t^2>
+        pair = pair_force_values(r, r_range, strength) / r  # F_ij = pair * d (repulsive > 0)
+        q = r / h
+        dw_over_r = -5.0 * a_d * np.clip(1.0 - 0.5 * q, 0.0, None) ** 3 / (h * h)  # grad_i W = dw_over_r d
+        pressure = -2.0 * vol[i] * vol[near] * 0.5 * (p[i] + p[near]) * dw_over_r
+        shares += (np.sum(lever * pair), np.sum(lever * pressure))
+    area = float(np.prod(lengths[tangential]))
+    return shares / (2.0 * 2.0 * area)
+
+
+def slab_tension_metrics(path, case):
+    """The flat slab's surface tension and its two shares (slab_surface_stress) over sigma: at
+    the start, and averaged over the frames of the second half of the run."""
+    from .output import read_run_attrs
+
+    strength = float(read_run_attrs(path).get("pair_strength", 0.0))
+    sigma = case.physics.surface_tension
+    all_frames = list(frames(path))
+    t_end = all_frames[-1][0]
+    start = slab_surface_stress(all_frames[0][1], case, strength) / sigma
+    late = np.mean([slab_surface_stress(f, case, strength) for t, f in all_frames if t >= 0.5 * t_end],
+                   axis=0) / sigma
+    total = float(np.sum(late))
+    return {"tension_error": abs(total - 1.0), "tension": total, "pair_share": float(late[0]),
+            "pressure_share": float(late[1]), "tension_start": float(np.sum(start)),
+            "pair_share_start": float(start[0]), "pressure_share_start": float(start[1]), "t": t_end}
+
+
 def oscillation_metrics(path, case):
     """Period and decay of the mode-n deformation s(t) = <r^n cos(n theta)> about the centroid
     (n = the droplet's `mode`, 2 when it has none: s = <(x-xc)^2 - (y-yc)^2>)."""
@@ -489,6 +547,12 @@ CASES = {
                  "csf": ["physics.surface_tension_model=csf"]},
         description="|sigma from (dp_droplet - dp_flat) R / sigma - 1|",
         extra=("spurious_speed", "sigma_virial")),
+    "flat_slab": ValidationCase(
+        "flat_slab", "validation/flat_slab.toml", slab_tension_metrics, "tension_error", 0.02,
+        _res([0.01, 0.005]),  # a slab 20 and 40 spacings thick
+        schemes={f"pairwise, range {r:g}h": [f"physics.surface_tension_range={r}"] for r in (1.0, 1.5, 2.0)},
+        description="|mechanical surface tension of a flat slab (pair and pressure shares) / sigma - 1|",
+        extra=("pair_share", "pressure_share", "tension_start")),
     "oscillating_droplet": ValidationCase(
         "oscillating_droplet", "validation/oscillating_droplet.toml", oscillation_metrics, "period_error", 0.05,
         _res([0.01, 0.0075, 0.005]),

@@ -99,7 +99,7 @@ def test_defaults_filled(splash_text):
     assert (physics.alpha, physics.beta, physics.viscosity, physics.xsph) == (0.02, 0.0, 0.0, 0.5)
     assert physics.shepard_interval == 30
     assert physics.surface_tension == 0.0
-    assert physics.surface_tension_range == 1.0
+    assert physics.surface_tension_range == 2.0  # pairs rest at R/3: one spacing at h = 1.5 dx (no clumping)
     assert physics.surface_tension_calibration == Calibration.LATTICE
     assert (case.time.cfl, case.time.dt, case.time.max_steps) == (0.6, 0.0, 0)
     assert case.time.integrator == Integrator.VERLET

@@ -23,7 +23,9 @@ def droplet_case(sigma, model, end, cfl, integrator):
                      droplet=[{"centre": [0.3, 0.3], "radius": 0.1, "velocity_gradient": [[2.0, 0.0], [0.0, -2.0]]}],
                      physics={"gravity": [0.0, 0.0], "c0": 20.0, "scheme": "classic", "alpha": 0.0, "xsph": 0.0,
                               "declumping": 0.0, "shepard_interval": 0, "surface_tension": sigma,
-                              "surface_tension_model": model},
+                              # R = h: pairs rest at half a spacing, so pair energy and motion trade
+                              # by tens of per cent (at the default 2h the droplet barely stirs)
+                              "surface_tension_model": model, "surface_tension_range": 1.0},
                      time={"end": end, "cfl": cfl, "integrator": integrator}, output={"interval": 0.01})
 
 

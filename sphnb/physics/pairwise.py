@@ -202,6 +202,20 @@ def pair_range(case):
     return case.physics.surface_tension_range * case.h
 
 
+# Below this many nearest spacings the pair force's rest distance R/3 (where F changes sign,
+# the pair potential's minimum) pulls neighbours together: free droplets (sigma = 1 N/m,
+# c0 = 10 m/s, no viscosity, 1 s) with rest distances of 0.43, 0.50 and 0.61 (the paper's
+# splash lattice and R = h) clumped (smallest gaps 0.17 to 0.29, kinetic energy 2.7 to 11 times
+# sigma times the perimeter); from 0.75 they kept their gaps at 0.61 to 0.86 and their kinetic
+# energy below 0.03 times (benchmarks/pairwise_slab.py; docs/validation.md, "Flat slab").
+CLUMPING_REST = 0.7
+
+
+def rest_distance(case):
+    """R/3: the pair distance at which F(r) = s cos(3 pi r / (2R)) changes sign (m)."""
+    return pair_range(case) / 3.0
+
+
 class Pairwise(SurfaceTension):
     """The paper's pair force, calibrated to sigma on the case's lattice."""
 
@@ -251,8 +265,14 @@ class Pairwise(SurfaceTension):
 
     def describe(self, case, strength):
         ph = case.physics
-        return (f"sigma = {ph.surface_tension:g} N/m, pairwise, range {ph.surface_tension_range:g} h "
+        text = (f"sigma = {ph.surface_tension:g} N/m, pairwise, range {ph.surface_tension_range:g} h "
                 f"-> pair strength s = {strength:.6g} ({ph.surface_tension_calibration})")
+        rest = rest_distance(case) / case.nearest_spacing
+        if rest < CLUMPING_REST:
+            text += (f"; pairs rest at R/3 = {rest:.2f} dx, closer than the lattice: a free body clumps "
+                     f"(physics.surface_tension_range >= {CLUMPING_REST * 3.0 * case.nearest_spacing / case.h:.2f} "
+                     f"keeps it apart)")
+        return text
 
 
 PAIRWISE = Pairwise()
