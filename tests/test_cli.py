@@ -83,7 +83,7 @@ def test_check_prints_the_plan():
     assert r.exit_code == 0, r.output
     assert "10401 fluid" in r.output and "c0 = 36.5262" in r.output and "steps" in r.output
     assert "pairwise, range 1 h -> pair strength s = 0.126379" in r.output
-    assert "declumping 2, shifting off" in r.output and "free-slip walls; verlet at CFL 0.6" in r.output
+    assert "declumping 2, shifting off" in r.output and "free-slip walls; verlet at CFL 0.7" in r.output
     r = invoke("check", SPLASH, "--set", "physics.surface_tension_model=csf")
     assert r.exit_code == 0, r.output
     assert "sigma = 0.0728 N/m, csf (consistent with the pressure force)" in r.output
