@@ -61,6 +61,15 @@ def parallel_jit(cache=True):
     return nb.njit(parallel=True, cache=cache, fastmath=FASTMATH, error_model="numpy")
 
 
+def block_jit(cache=True, runtime=False):
+    """The compiler of a pass's block function: without numba's reference counting (the
+    block allocates nothing, and the counting's calls on the arrays of S, left inside the
+    neighbour loop, kept LLVM from part of its work: on the running splash at 1 thread the
+    dummy-wall pass took 0.174 against 0.217 ms, the moments pass 2.96 against 3.04 to 3.08 and
+    the momentum pass 5.84 to 5.90 against 6.00 to 6.12), unless its terms call into the runtime."""
+    return nb.njit(cache=cache, fastmath=FASTMATH, error_model="numpy", _nrt=runtime)
+
+
 class PassParts(NamedTuple):
     """The functions of one gather pass (see the module docstring)."""
 
@@ -100,7 +109,7 @@ def _any_neighbour(j, S):
 
 
 def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_pair=None, wants=None,
-                cache=True):
+                cache=True, runtime=False):
     """The CPU shell: (run, block) for one pass (see the module docstring).
 
     run(S, prm, grid, out, nbr) is the parallel loop over every particle, in blocks of BLOCK
@@ -131,7 +140,7 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
 
     # The particle's work is written into the loop of `block` itself: as a function of its own,
     # inlined or not, it ran the wall pass 6 times slower (2.2 against 0.33 ms).
-    jit = nb.njit(cache=cache, fastmath=FASTMATH, error_model="numpy")
+    jit = block_jit(cache, runtime)
 
     if direct:
         @jit
@@ -196,7 +205,7 @@ def gather_pass(dim, periodic, select, skip, begin, pair, end, near=None, near_p
     return run, block
 
 
-def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
+def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True, runtime=False):
     """The each-pair-once CPU shell: (run, block) for one pass (see the module docstring).
 
     run(S, prm, grid, out, nbr, sched) clears every row's sums, then visits the blocks of
@@ -208,7 +217,7 @@ def pair_once_pass(dim, periodic, zero, begin, terms, add, finish, cache=True):
     block(b, S, prm, grid, out, lst, blocks) visits the pairs found from the particles of block b."""
     periodic = tuple(bool(p) for p in periodic)
     forward_walk = make_neighbour_walk(dim, periodic).forward_walk
-    jit = nb.njit(cache=cache, fastmath=FASTMATH, error_model="numpy")
+    jit = block_jit(cache, runtime)
 
     @jit
     def block(b, S, prm, grid, out, lst, blocks):

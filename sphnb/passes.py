@@ -91,13 +91,14 @@ class Passes:
         return out
 
 
-def _compile(parts, dim, periodic, tag, cache):
+def _compile(parts, dim, periodic, tag, cache, runtime=frozenset()):
     """Wrap every pass of `parts` in its CPU shell (gather_pass, or pair_once_pass for OnceParts),
-    with disk-cache entries under `tag`."""
+    with disk-cache entries under `tag`; the passes named in `runtime` keep numba's runtime
+    (PassSpec.runtime)."""
     compiled = {}
     for name, p in parts.items():
         shell = pair_once_pass if isinstance(p, OnceParts) else gather_pass
-        run, block = shell(dim, periodic, *p, cache=cache)
+        run, block = shell(dim, periodic, *p, cache=cache, runtime=name in runtime)
         disk_cached(block, f"passes.{name}.block:{tag}")
         compiled[name] = disk_cached(run, f"passes.{name}:{tag}")
     return compiled
@@ -137,5 +138,7 @@ def make_passes(features, cache=True):
         form = once_parts(all_specs[spec_name], features.dim, features, OUTPUT_ARRAYS[spec_name])
         parts[name] = form.parts
         scratch[name] = form.scratch_columns
-    compiled = _compile(parts, features.dim, tuple(features.periodic), features.tag(), cache)
+    runtime = {name for name, spec_name in {**GATHER, **ONCE}.items()
+               if name in parts and all_specs[spec_name].runtime}
+    compiled = _compile(parts, features.dim, tuple(features.periodic), features.tag(), cache, runtime)
     return Passes(features, all_specs, {**shared_parts, **parts}, scratch, {**shared, **compiled})

@@ -103,7 +103,9 @@ class PassSpec(NamedTuple):
     tested on j's kind and colour gradient before the other pair quantities are loaded;
     `direct` walks the cells without listing the
     neighbours first (for a set with few wanted neighbours among many candidates: the dummy
-    walls)."""
+    walls); `runtime` says that its terms call into numba's runtime (np.interp over a table),
+    so that its loop keeps numba's reference counting, which the other passes' loops compile
+    without (sphnb.loops)."""
 
     name: str
     select: object
@@ -114,6 +116,7 @@ class PassSpec(NamedTuple):
     rest: object = LEAVE
     accepts: object = None
     direct: bool = False
+    runtime: bool = False
 
 
 @inline

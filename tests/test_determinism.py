@@ -76,3 +76,30 @@ def test_a_pass_compiled_here_gives_the_bits_of_the_same_pass_from_the_cache(tmp
         results.append(np.load(out))
     assert np.any(results[0] != 0.0)
     assert all(np.array_equal(r.view(np.uint64), results[0].view(np.uint64)) for r in results)
+
+
+def test_the_thread_count_does_not_change_the_result(tmp_path):
+    """Every pass sums each particle's neighbours in an order the grid alone fixes, and no two
+    threads write one value: 60 steps of the coarse splash on 1 thread and on 2 give the same
+    bits (skipped where numba has one thread)."""
+    import numba
+    import pytest
+
+    from conftest import COARSE_SPLASH
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("one thread only")
+    states = []
+    default = numba.get_num_threads()
+    try:
+        for threads in (1, 2):
+            numba.set_num_threads(threads)
+            sim = Simulation.from_case(case_from("splash", *COARSE_SPLASH), out_dir=tmp_path / str(threads))
+            sim.initialise()
+            sim.advance(1e9, 60)
+            states.append(sim.state.checkpoint_arrays())
+    finally:
+        numba.set_num_threads(default)
+    assert states[0].keys() == states[1].keys()
+    for key in states[0]:
+        assert np.array_equal(states[0][key], states[1][key]), key

@@ -277,7 +277,7 @@ def csf_passes(features, present, columns):
          Channel("surface_weight"), Channel("surface_depth")),
         (Output("surface_normal", 0, SURFACE), Output("surface_weight", 0, SURFACE + dim),
          Output("surface_depth", 0, SURFACE + dim + 1)),
-        smoothed_normal_terms(dim, features.contact_angles), present=present)
+        smoothed_normal_terms(dim, features.contact_angles), present=present, runtime=True)  # np.interp
     curvature = PassSpec(
         "surface_curvature", in_surface,
         (Channel("normal_moment", MATRIX), Channel("normal_gradient", MATRIX), Channel("curvature", SCALAR)),
