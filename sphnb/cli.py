@@ -330,8 +330,9 @@ def validate(cases, out, quick, threads):
     """Run validation CASES (default: all) at several resolutions and schemes.
 
     Writes error-against-wall-time tables (Markdown, JSON) and log-log plots.
-    Cases: hydrostatic, dam_break, taylor_green, laplace, oscillating_droplet, elliptical_drop, splash;
-    in 3-D: hydrostatic_3d, dam_break_slab_3d, dam_break_column_3d, laplace_3d, oscillating_droplet_3d.
+    Cases: hydrostatic, dam_break, taylor_green, laplace, flat_slab, oscillating_droplet, sessile_drop,
+    elliptical_drop, splash; in 3-D: hydrostatic_3d, dam_break_slab_3d, dam_break_column_3d, laplace_3d,
+    oscillating_droplet_3d.
     """
     from .validation import CASES, validate as run_validation
 

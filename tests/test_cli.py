@@ -266,3 +266,13 @@ def test_a_first_run_on_a_cold_cache_matches_a_warm_rerun_bit_for_bit(tmp_path):
         assert done.returncode == 0, done.stderr
         states.append(load_checkpoint(tmp_path / name / "checkpoint.h5")[0])
     assert same_state(*states)
+
+
+def test_validate_help_names_every_validation_case():
+    from sphnb.validation import CASES
+
+    r = invoke("validate", "--help")
+    assert r.exit_code == 0
+    help_text = " ".join(r.output.split())
+    missing = [name for name in CASES if name not in help_text.replace(",", " ").replace(";", " ").replace(".", " ").split()]
+    assert not missing, missing
