@@ -263,10 +263,10 @@ def slab_surface_stress(f, case, strength):
     r = x_i - x_j (nearest periodic image), F the force on i from j, n the slab's normal, <.>
     the mean over the tangential axes, A the slab's cross-section (its width in 2-D), and two
     surfaces. The pair force is F(r) e_ij of the pairwise model; the pressure force is
-    -2 V_i V_j p*_ij grad_i W_ij (docs/method.md, "Momentum") with p* = (p_i + p_j) / 2, the
-    interface pressure of a pair at rest. A lattice in equilibrium has the normal stress of
+    -2 V_i V_j p*_ij grad_i W_ij (docs/method.md, "Balance equations") with p* = (p_i + p_j) / 2,
+    the interface pressure of a pair at rest (docs/method.md, "Surface tension", surface stress). A lattice in equilibrium has the normal stress of
     its bulk zero, so what remains is the surface's stress. Fluid particles only."""
-    from .physics.kernel import wendland_c2_constant
+    from .physics.kernel import wendland_dw_over_r_values
     from .physics.pairwise import pair_force_values, pair_range
 
     fl = _fluid(f)
@@ -275,7 +275,6 @@ def slab_surface_stress(f, case, strength):
     lengths = np.asarray(case.tank.lengths, dtype=float)
     periodic = np.asarray(case.tank.periodic, dtype=bool)
     tangential = [a for a in range(dim) if a != up]
-    a_d = wendland_c2_constant(h, dim)
     r_range = pair_range(case)
     shares = np.zeros(2)  # pair, pressure: sum over i and j (each pair twice)
     for i in range(len(x)):
@@ -286,8 +285,7 @@ def slab_surface_stress(f, case, strength):
         d, r = d[near], r[near]
         lever = d[:, up] ** 2 - np.mean(d[:, tangential] ** 2, axis=1)  # r_n^2 - <r_t^2>
         pair = pair_force_values(r, r_range, strength) / r  # F_ij = pair * d (repulsive > 0)
-        q = r / h
-        dw_over_r = -5.0 * a_d * np.clip(1.0 - 0.5 * q, 0.0, None) ** 3 / (h * h)  # grad_i W = dw_over_r d
+        dw_over_r = wendland_dw_over_r_values(r, h, dim)  # grad_i W_ij = dw_over_r d
         pressure = -2.0 * vol[i] * vol[near] * 0.5 * (p[i] + p[near]) * dw_over_r
         shares += (np.sum(lever * pair), np.sum(lever * pressure))
     area = float(np.prod(lengths[tangential]))

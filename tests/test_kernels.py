@@ -4,7 +4,8 @@ import math
 import numpy as np
 import pytest
 
-from sphnb.physics.kernel import SUPPORT, wendland_c2_constant, wendland_dw_over_r, wendland_w
+from sphnb.physics.kernel import (SUPPORT, wendland_c2_constant, wendland_dw_over_r, wendland_dw_over_r_values,
+                                  wendland_values, wendland_w)
 
 
 def radial_integral(h, dim, n=20001):
@@ -67,3 +68,15 @@ def test_gradient_is_antisymmetric():
         g_ij = wendland_dw_over_r(r, h, a) * (xi - xj)
         g_ji = wendland_dw_over_r(r, h, a) * (xj - xi)
         assert np.array_equal(g_ij, -g_ji)
+
+
+@pytest.mark.parametrize("dim", [2, 3])
+def test_numpy_kernel_values_match_the_compiled_ones(dim):
+    """wendland_values and wendland_dw_over_r_values (NumPy, for diagnostics) are the compiled
+    W and F = W'/r, zero beyond the support."""
+    h = 0.013
+    r = np.linspace(0.0, 2.5 * h, 51)
+    a_d = wendland_c2_constant(h, dim)
+    assert np.allclose(wendland_values(r, h, dim), [wendland_w(x, h, a_d) for x in r], rtol=1e-14, atol=0.0)
+    assert np.allclose(wendland_dw_over_r_values(r, h, dim), [wendland_dw_over_r(x, h, a_d) for x in r],
+                       rtol=1e-14, atol=0.0)

@@ -45,6 +45,12 @@ def wendland_dw_over_r(r, h, a_d):
     return -5.0 * a_d * t * t * t / (h * h)
 
 
+def wendland_dw_over_r_values(r, h, dim):
+    """F(r) = W'(r)/r for an array of distances (NumPy; 0 beyond the support)."""
+    t = np.clip(1.0 - 0.5 * np.asarray(r, dtype=float) / h, 0.0, None)
+    return -5.0 * wendland_c2_constant(h, dim) * t ** 3 / (h * h)
+
+
 def wendland_values(r, h, dim):
     """W(r) for an array of distances (NumPy; for probes, diagnostics and tests)."""
     q = np.asarray(r, dtype=float) / h
