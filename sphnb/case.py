@@ -31,7 +31,7 @@ from typing import Any, Iterable, NoReturn, Sequence
 
 import numpy as np
 
-from .options import Calibration, Choice, Integrator, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, Choice, Integrator, LatticeKind, Outflow, Scheme, Stepping, SurfaceTensionModel, VelocityField, WallModel
 from .physics.eos import hydrostatic_density, tait_stiffness
 from .physics.kernel import SUPPORT
 from .schema import ALWAYS_WRITTEN_FIELDS, ARRAY_SECTIONS, OUTPUT_FIELDS, REQUIRED, SECTIONS, Derived, Key
@@ -532,13 +532,16 @@ class Physics:
 
 @dataclass(frozen=True)
 class Time:
-    """Time integration: end time, CFL number, fixed ``dt`` (0 = adaptive), step cap (0 = none), integrator."""
+    """Time integration: end time, CFL number, fixed ``dt`` (0 = adaptive), step cap (0 = none), integrator,
+    single or dual-criteria stepping and the advective step's CFL number."""
 
     end: float
     cfl: float
     dt: float
     max_steps: int
     integrator: Integrator = Integrator.VERLET
+    stepping: Stepping = Stepping.SINGLE
+    advective_cfl: float = 0.15
 
 
 @dataclass(frozen=True)
@@ -954,6 +957,9 @@ def case_from_dict(doc: dict, source: str = "<case>") -> Case:
                              and tank.wall == WallModel.DUMMY):
         _refuse(source, "tank.contact_angle: a contact angle needs physics.surface_tension > 0 with "
                 'physics.surface_tension_model = "csf" and tank.wall = "dummy"')
+    if time.stepping == Stepping.DUAL and time.integrator != Integrator.VERLET:
+        _refuse(source, 'time.stepping = "dual" needs time.integrator = "verlet" (its acoustic sub-steps are '
+                "Verlet's two half passes)")
     if physics.background_pressure > 0 and not (all(tank.periodic) and not droplets):
         everywhere = ", ".join(["true"] * dimension)
         physics_table.fail(

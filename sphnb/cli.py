@@ -271,6 +271,8 @@ def _capillarity_line(case):
 
 def _corrections_line(case):
     """The options that act on particle order and walls, as the run will use them."""
+    from .options import Stepping
+
     ph = case.physics
 
     def strength(value):
@@ -278,7 +280,9 @@ def _corrections_line(case):
     return (f"corrections   kernel correction {'on' if ph.kernel_correction else 'off'}, declumping "
             f"{strength(ph.declumping)}, shifting {strength(ph.shifting)}, density diffusion "
             f"{strength(ph.density_diffusion)}; {'free-slip' if case.tank.free_slip else 'no-slip'} walls; "
-            f"{case.time.integrator} at CFL {case.time.cfl:g}")
+            f"{case.time.integrator} at CFL {case.time.cfl:g}"
+            + (f", dual-criteria stepping (advective CFL {case.time.advective_cfl:g})"
+               if case.time.stepping == Stepping.DUAL else ""))
 
 
 @main.command()

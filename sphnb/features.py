@@ -8,7 +8,7 @@ cache keeps it between processes.
 """
 from typing import NamedTuple
 
-from .options import Integrator, Scheme, WallModel
+from .options import Integrator, Scheme, Stepping, WallModel
 from .physics.csf import CSF
 from .physics.eos import tait_material
 from .physics.pairwise import PAIRWISE
@@ -50,6 +50,7 @@ class Features(NamedTuple):
     integrator: int = int(Integrator.VERLET)
     materials: int = 1  # the number of materials (physics.eos)
     contact_angles: tuple = ()  # CSF wetting: case.Tank.contact_angles (degrees, 0 where none), or () for none
+    dual_stepping: bool = False  # the advective terms once per advective step (sphnb.integrate)
 
     @property
     def verlet(self):
@@ -100,6 +101,7 @@ def features_for(case):
         integrator=int(case.time.integrator),
         materials=len(case_materials(case)),
         contact_angles=wall_contact_angles(case),
+        dual_stepping=case.time.stepping == Stepping.DUAL,
     )
 
 

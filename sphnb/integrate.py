@@ -46,7 +46,7 @@ from .options import FLUID, KINDS, REMOVED, WallModel
 from .passes import Fields
 from .state import LISTS
 from .physics.eos import C0, material_lookup, tait_pressure, tait_sound_speed
-from .physics.timestep import acoustic_limit, force_limit
+from .physics.timestep import acoustic_limit, advective_limit, force_limit
 from .vec import add, load, norm2, take
 
 # status codes returned by `advance`
@@ -62,14 +62,16 @@ FAILURES = {
 }
 
 #: what `advance` reports back (a one-element record array, written by compiled code)
+#: (advective_steps: the advective steps begun by this record's calls, every step with single stepping)
 REPORT = np.dtype([("t", np.float64), ("step", np.int64), ("bad", np.int64), ("dt", np.float64),
-                   ("value", np.float64), ("capacity", np.int64)])
+                   ("value", np.float64), ("capacity", np.int64), ("advective_steps", np.int64)])
 
 
 class Control(NamedTuple):
     """The time loop's settings (flat, per axis where needed; z entries inert in 2-D)."""
 
     cfl: float
+    advective_cfl: float  # dual-criteria stepping: the advective step's coefficient
     dt_const: float  # the smallest of the constant limits (viscous, capillary, pair stiffness)
     dt_fixed: float  # a fixed step, or 0 for adaptive
     dt_min: float  # below this the step has collapsed
@@ -202,12 +204,35 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 x[i, a] = wrap_into_period(x[i, a], lengths[a])
 
     @jit
-    def drift_fluid(x, kind, i, velocity, dt_x, lengths, grid, ctl):
-        """x_i += dt_x velocity (wrapped into the period); with ctl.remove_outflow a fluid particle
-        that has left the domain becomes REMOVED."""
+    def drift_fluid(x, kind, i, velocity, dt_x, lengths, grid, ctl, removing):
+        """x_i += dt_x velocity (wrapped into the period); with ctl.remove_outflow and `removing` a
+        fluid particle that has left the domain becomes REMOVED."""
         drift_particle(x, velocity, i, dt_x, lengths)
-        if ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
+        if removing and ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
             kind[i] = REMOVED
+
+    @par
+    def flag_outflow(P, W, grid, ctl, fresh):
+        """Dual-criteria stepping, after each sub-step: with ctl.remove_outflow, W.cell_of (free
+        from the sort's reorder to the next sort) flags each fluid particle that has left the domain
+        during the advective step (`fresh`: the step's first sub-step, which clears the flags). A
+        flagged particle goes on as fluid, its neighbours still see it in its cell, and it is
+        removed at the step's end (remove_flagged): a REMOVED row would still be walked."""
+        x = P.x  # one assignment per array (see equation_of_state)
+        kind = P.kind
+        left = W.cell_of
+        for i in nb.prange(x.shape[0]):
+            gone = kind[i] == FLUID and ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl)
+            left[i] = np.int64(gone) if fresh else max(left[i], np.int64(gone))
+
+    @par
+    def remove_flagged(P, W):
+        """The fluid particles flag_outflow flagged become REMOVED (the next sort parks them)."""
+        kind = P.kind  # one assignment per array (see equation_of_state)
+        left = W.cell_of
+        for i in nb.prange(kind.shape[0]):
+            if kind[i] == FLUID and left[i] != 0:
+                kind[i] = REMOVED
 
     @par
     def kick_drift(P, W, prm, grid, ctl, dt_v, dt_x, dt_rho):
@@ -229,17 +254,17 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 for a in range(DIM):
                     vh[i, a] = v[i, a] + dt_v * acc[i, a]
                 rhoh[i] = rho[i] + dt_rho * drho[i]
-                drift_fluid(x, kind, i, add(load(vh, i, DIM), load(u, i, DIM)), dt_x, lengths, grid, ctl)
+                drift_fluid(x, kind, i, add(load(vh, i, DIM), load(u, i, DIM)), dt_x, lengths, grid, ctl, True)
             else:
                 for a in range(DIM):
                     vh[i, a] = 0.0
                 rhoh[i] = rho[i]
 
     @par
-    def drift_half(P, grid, ctl, half):
+    def drift_half(P, grid, ctl, half, removing):
         """x += dt/2 (v + u), rho += dt/2 drho (fluid only): the first half of a Verlet step; with
-        ctl.remove_outflow a fluid particle that has left the domain becomes REMOVED. Walls stay
-        at rest."""
+        ctl.remove_outflow and `removing` a fluid particle that has left the domain becomes
+        REMOVED. Walls stay at rest."""
         x = P.x  # one assignment per array (see equation_of_state)
         v = P.v
         rho = P.rho
@@ -250,7 +275,7 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 rho[i] += half * drho[i]
-                drift_fluid(x, kind, i, add(load(v, i, DIM), load(u, i, DIM)), half, lengths, grid, ctl)
+                drift_fluid(x, kind, i, add(load(v, i, DIM), load(u, i, DIM)), half, lengths, grid, ctl, removing)
             else:
                 for a in range(DIM):
                     v[i, a] = 0.0
@@ -300,10 +325,10 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 drift_particle(x, add(load(v, i, DIM), load(u, i, DIM)), i, half, lengths)
 
     @par
-    def verlet_close(P, grid, ctl, dt):
+    def verlet_close(P, grid, ctl, dt, removing):
         """rho += dt/2 drho for fluid particles, with the density rate of the end of the step;
-        then, with ctl.remove_outflow, a fluid particle that has left the domain becomes REMOVED
-        (only now: the continuity pass before still saw it in its cell, as fluid)."""
+        then, with ctl.remove_outflow and `removing`, a fluid particle that has left the domain
+        becomes REMOVED (only now: the continuity pass before still saw it in its cell, as fluid)."""
         x = P.x  # one assignment per array (see equation_of_state)
         rho = P.rho
         drho = P.drho
@@ -312,15 +337,26 @@ def make_stepper(dim, periodic, materials=1, cache=True):
         for i in nb.prange(x.shape[0]):
             if kind[i] == FLUID:
                 rho[i] += half * drho[i]
-                if ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
+                if removing and ctl.remove_outflow and left_the_domain(load(x, i, DIM), grid, ctl):
                     kind[i] = REMOVED
 
+    @par
+    def copy_fluid_rows(dst, src, kind):
+        """dst[i] = src[i] for the fluid rows."""
+        for i in nb.prange(kind.shape[0]):
+            if kind[i] == FLUID:
+                for a in range(DIM):
+                    dst[i, a] = src[i, a]
+
     @jit
-    def inspect(P, prm, table, ctl, report):
+    def inspect(P, prm, table, ctl, report, left, pending):
         """The health checks of every fluid particle and the next adaptive step, in one pass.
 
-        Returns (0 or the first failed check, the step: the acoustic and force limits of
-        this state and the constant ones); the offending row goes to report.bad."""
+        Returns (0 or the first failed check, the step: the acoustic and force limits of this
+        state and the constant ones, the advective step of dual-criteria stepping: the advective,
+        force and constant limits); the offending row goes to report.bad. With `pending` (the
+        sub-steps of dual-criteria stepping, which remove outflow only at the advective step's
+        end) a particle flagged in `left` (flag_outflow) is past the domain checks."""
         lo_floor = take(ctl.lo_x, ctl.lo_y, ctl.lo_z, DIM)[VERTICAL]  # the floor line minus the allowance
         rec = report[0]
         v_max2 = 0.0
@@ -340,32 +376,34 @@ def make_stepper(dim, periodic, materials=1, cache=True):
                 ok = ok and np.isfinite(xi[a]) and np.isfinite(P.v[i, a])
             if not ok:
                 rec.bad = i
-                return FAIL_NAN, 0.0
+                return FAIL_NAN, 0.0, 0.0
             if rho_i < ctl.rho_low * mat.rho0 or rho_i > ctl.rho_high * mat.rho0:
                 rec.bad = i
                 rec.value = rho_i
-                return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * mat.rho0 else FAIL_DENSITY_HIGH), 0.0
-            through = xi[VERTICAL] < lo_floor
-            beside = beside_the_tank(xi, ctl)
-            if beside and xi[VERTICAL] >= ctl.top:  # over a side wall: it has left the tank
-                rec.bad = i
-                return FAIL_DOMAIN, 0.0
-            if through or beside:  # under the top of the side walls: through the floor or a wall
-                rec.bad = i
-                return FAIL_WALL, 0.0
+                return (FAIL_DENSITY_LOW if rho_i < ctl.rho_low * mat.rho0 else FAIL_DENSITY_HIGH), 0.0, 0.0
+            if not (pending and left[i] != 0):
+                through = xi[VERTICAL] < lo_floor
+                beside = beside_the_tank(xi, ctl)
+                if beside and xi[VERTICAL] >= ctl.top:  # over a side wall: it has left the tank
+                    rec.bad = i
+                    return FAIL_DOMAIN, 0.0, 0.0
+                if through or beside:  # under the top of the side walls: through the floor or a wall
+                    rec.bad = i
+                    return FAIL_WALL, 0.0, 0.0
             v_max2 = max(v_max2, norm2(load(P.v, i, DIM)))
             a_max2 = max(a_max2, norm2(load(P.acc, i, DIM)))
             if ONE_MATERIAL:
                 rho_max = max(rho_max, rho_i)
             else:
                 c_max = max(c_max, tait_sound_speed(rho_i, mat.rho0, mat.c0, mat.gamma))
+        force = force_limit(prm.h, np.sqrt(a_max2))
+        dt_adv = min(advective_limit(ctl.advective_cfl, prm.h, np.sqrt(v_max2)), force, ctl.dt_const)
         if ctl.dt_fixed > 0.0:
-            return 0, ctl.dt_fixed
+            return 0, ctl.dt_fixed, max(dt_adv, ctl.dt_fixed)
         if ONE_MATERIAL:
             c_max = tait_sound_speed(rho_max, prm.rho0, prm.c0, prm.gamma)
-        dt = acoustic_limit(ctl.cfl, prm.h, c_max, np.sqrt(v_max2))
-        dt = min(dt, force_limit(prm.h, np.sqrt(a_max2)))
-        return 0, min(dt, ctl.dt_const)
+        dt = min(acoustic_limit(ctl.cfl, prm.h, c_max, np.sqrt(v_max2)), force)
+        return 0, min(dt, ctl.dt_const), dt_adv
 
     @jit
     def lists_for(nbr, most):
@@ -389,7 +427,7 @@ def make_stepper(dim, periodic, materials=1, cache=True):
             dst[i] = src[i]
 
     names = ["equation_of_state", "fields", "reorder", "sort_particles", "beside_the_tank", "left_the_domain",
-             "drift_particle", "drift_fluid", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
+             "drift_particle", "drift_fluid", "flag_outflow", "remove_flagged", "copy_fluid_rows", "kick_drift", "drift_half", "kick", "kick_velocity_drift", "verlet_close", "inspect", "lists_for",
              "copy_into", "permute_rows"]
     local = locals()
     return Stepper({name: local[name] for name in names}, f"dim={dim},periodic={periodic},materials={materials}")
@@ -404,6 +442,7 @@ def make_integrator(passes, cache=True):
     SURFACE_FORCE = hasattr(passes, "surface_force")
     MOMENTS = features.volume_moments
     VERLET = features.verlet
+    DUAL = features.dual_stepping
     fluid_rates = passes.fluid_rates
     wall_state = passes.wall_state
     shepard_density = passes.shepard_density
@@ -412,6 +451,8 @@ def make_integrator(passes, cache=True):
     surface_normals = getattr(passes, "surface_normals", None)
     surface_curvature = getattr(passes, "surface_curvature", None)
     momentum_rates = passes.momentum_rates
+    momentum_acoustic = getattr(passes, "momentum_acoustic", None)
+    momentum_advective = getattr(passes, "momentum_advective", None)
     # Verlet's continuity pass visits each pair once (sphnb.loops.pair_once_pass): 0.72 to 0.80 of
     # the gather pass's time on the splash at 1 and 2 threads. Its moments and momentum passes stay
     # gather passes: in the each-pair-once form they took 0.93 to 1.02 of that on one thread and
@@ -426,6 +467,9 @@ def make_integrator(passes, cache=True):
     kick = stepper.kick
     kick_velocity_drift = stepper.kick_velocity_drift
     verlet_close = stepper.verlet_close
+    flag_outflow = stepper.flag_outflow
+    remove_flagged = stepper.remove_flagged
+    copy_fluid_rows = stepper.copy_fluid_rows
     inspect = stepper.inspect
     lists_for = stepper.lists_for
     copy_into = stepper.copy_into
@@ -445,15 +489,43 @@ def make_integrator(passes, cache=True):
             volume_moments(S, prm, grid, (W.moments,), nbr)
 
     @jit
+    def advective_forces(P, W, prm, grid, nbr):
+        """Dual-criteria stepping, once per advective step after `prepare`: the forces off the
+        acoustic time scale (held in W.vh: viscosity, surface tension, gravity) and the
+        position-correction velocity u."""
+        S = fields(P, W)
+        momentum_advective(S, prm, grid, (W.vh, P.drift), nbr)
+        if SURFACE_FORCE:  # after the moments pass: the surface geometry, then the force (physics.csf)
+            surface_normals(S, prm, grid, (W.moments,), nbr)
+            surface_curvature(S, prm, grid, (W.moments,), nbr)
+            surface_force(S, prm, grid, (W.vh,), nbr)
+
+    @jit
+    def acoustic_forces(P, W, prm, grid, nbr):
+        """Dual-criteria stepping, at every sub-step: dv/dt = the held advective forces plus the
+        pressure force (with artificial viscosity and the repulsive walls) of this state."""
+        copy_fluid_rows(P.acc, W.vh, P.kind)
+        momentum_acoustic(fields(P, W), prm, grid, (P.acc,), nbr)
+
+    @jit
+    def wall_pressure(P, W, prm, grid, nbr):
+        """The dummy walls' p, rho and c from the fluid around them (a sub-step of dual-criteria
+        stepping: the fluid's pressure has changed, the moments are held)."""
+        wall_state(fields(P, W), prm, grid, (W.p, P.rho, W.c), nbr)
+
+    @jit
     def momentum(P, W, prm, grid, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
         S = fields(P, W)
-        if VERLET:
+        if DUAL:
+            advective_forces(P, W, prm, grid, nbr)
+            acoustic_forces(P, W, prm, grid, nbr)
+        elif VERLET:
             momentum_rates(S, prm, grid, (P.acc, P.drift), nbr)
         else:
             fluid_rates(S, prm, grid, (P.drho, P.acc, P.drift), nbr)
-        if SURFACE_FORCE:  # after the moments pass: the surface geometry, then the force (physics.csf)
+        if SURFACE_FORCE and not DUAL:  # after the moments pass: the surface geometry, then the force (physics.csf)
             surface_normals(S, prm, grid, (W.moments,), nbr)
             surface_curvature(S, prm, grid, (W.moments,), nbr)
             surface_force(S, prm, grid, (P.acc,), nbr)
@@ -480,51 +552,102 @@ def make_integrator(passes, cache=True):
         copy_into(P.rho, rho)
 
     @jit
+    def within_step(dt, left):
+        """The step towards an end `left` away: all of it when the step reaches it, half of it
+        when the step would leave less than a step (two even steps instead of a sliver)."""
+        if dt >= left:
+            return left
+        if dt > 0.5 * left:
+            return 0.5 * left
+        return dt
+
+    @jit
+    def reached(t, t_end):
+        return t_end - t <= 1e-12 * max(1.0, abs(t_end))
+
+    @jit
     def advance(P, W, prm, grid, ctl, report, t_stop, max_steps):
-        """Step from report.t towards t_stop; returns a status code (see FAILURES)."""
+        """Step from report.t towards t_stop; returns a status code (see FAILURES). With
+        dual-criteria stepping a call ends only at the end of an advective step (max_steps is
+        checked there), so that where a run is cut into calls does not change it."""
         rec = report[0]
         t = rec.t
         step = rec.step
         nbr = W.nbr
         status = STEP_LIMIT
         taken = 0
+        # dual-criteria stepping: the advective step under way, its start, length and first step
+        new_cycle = True
+        cycle_start = t
+        cycle_length = 0.0
+        cycle_first = step
         while True:
             # the health checks and the step size of the current state, from this one call
             # site only: two inlined copies of `inspect` may round the step size differently
             # (measured: one ulp), and then a run cut into calls at other places (a resume,
             # another chunk size) would not be bit-identical to an uninterrupted one
-            code, dt = inspect(P, prm, W.materials, ctl, report)
+            starting = not DUAL or new_cycle  # a new advective step (every step when single)
+            code, dt, dt_adv = inspect(P, prm, W.materials, ctl, report, W.cell_of, not starting)
             if code != 0:
                 status = code
                 break
-            if taken >= max_steps:
-                break
-            remaining = t_stop - t
-            if remaining <= 1e-12 * max(1.0, abs(t_stop)):
-                status = REACHED_STOP
-                break
+            if starting:
+                if taken >= max_steps:
+                    break
+                if reached(t, t_stop):
+                    status = REACHED_STOP
+                    break
+                rec.advective_steps += 1
+                if DUAL:
+                    cycle_start = t
+                    cycle_length = dt_adv
+                    cycle_first = step
             if dt < ctl.dt_min:
                 rec.dt = dt
                 status = FAIL_DT
                 break
-            if dt >= remaining:
-                dt = remaining
-            elif dt > 0.5 * remaining:
-                dt = 0.5 * remaining  # two even steps instead of a sliver at the end
-            shepard_due = SHEPARD and ctl.shepard_interval > 0 and (step + 1) % ctl.shepard_interval == 0
+            dt = within_step(dt, t_stop - t)
             half = 0.5 * dt
+            shepard_due = not DUAL and SHEPARD and ctl.shepard_interval > 0 and (step + 1) % ctl.shepard_interval == 0
             if VERLET:  # x_1/2 = x + dt/2 (v + u), rho_1/2 = rho + dt/2 drho
-                drift_half(P, grid, ctl, half)
-                bad, most = sort_particles(P, W, grid, P.v, P.rho)
+                drift_half(P, grid, ctl, half, starting)
             else:  # v_1/2 = v + dt/2 a, x += dt (v_1/2 + u), rho_1/2 = rho + dt/2 drho
                 kick_drift(P, W, prm, grid, ctl, half, dt, half)
-                bad, most = sort_particles(P, W, grid, W.vh, W.rhoh)
-            if bad >= 0:
-                rec.bad = bad
-                status = FAIL_DOMAIN
-                break
-            nbr = lists_for(nbr, most)
-            if VERLET:
+            if starting:  # every step, or with dual stepping an advective step's first sub-step
+                if VERLET:
+                    bad, most = sort_particles(P, W, grid, P.v, P.rho)
+                else:
+                    bad, most = sort_particles(P, W, grid, W.vh, W.rhoh)
+                if bad >= 0:
+                    rec.bad = bad
+                    status = FAIL_DOMAIN
+                    break
+                nbr = lists_for(nbr, most)
+            if DUAL:
+                # dual-criteria stepping (Zhang, Rezavand & Hu 2020): the sort, the volume moments and
+                # the advective forces at an advective step's first sub-step; at every sub-step the
+                # dummy walls, the acoustic forces and the continuity equation, in Verlet's halves.
+                # Between sorts the neighbour walk reads the cells of the first sub-step
+                equation_of_state(P, W, prm)  # the pressure of rho_1/2
+                if starting:
+                    prepare(P, W, prm, grid, nbr)
+                    advective_forces(P, W, prm, grid, nbr)
+                elif DUMMY:
+                    wall_pressure(P, W, prm, grid, nbr)
+                acoustic_forces(P, W, prm, grid, nbr)  # a(x_1/2, rho_1/2)
+                kick_velocity_drift(P, grid, dt)  # v_n+1 = v + dt a, x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
+                continuity(P, W, prm, grid, nbr)  # drho(x_n+1, v_n+1)
+                verlet_close(P, grid, ctl, dt, False)  # rho_n+1 = rho_1/2 + dt/2 drho
+                flag_outflow(P, W, grid, ctl, starting)
+                # the advective step ends at a stop, or where one more sub-step of this size would
+                # take it past its length: its sub-steps are the acoustic steps of single stepping
+                new_cycle = reached(t + dt, t_stop) or (t + dt - cycle_start) + dt > cycle_length
+                if new_cycle:
+                    if SHEPARD and ctl.shepard_interval > 0 and \
+                            (step + 1) // ctl.shepard_interval > cycle_first // ctl.shepard_interval:
+                        shepard_reset(P, W, prm, grid, nbr)  # at the steps Shepard falls due
+                    remove_flagged(P, W)
+            elif VERLET:
                 equation_of_state(P, W, prm)  # the pressure of rho_1/2
                 if shepard_due:
                     shepard_reset(P, W, prm, grid, nbr)
@@ -533,7 +656,7 @@ def make_integrator(passes, cache=True):
                 momentum(P, W, prm, grid, nbr)  # a(x_1/2, rho_1/2), u
                 kick_velocity_drift(P, grid, dt)  # v_n+1 = v + dt a, x_n+1 = x_1/2 + dt/2 (v_n+1 + u)
                 continuity(P, W, prm, grid, nbr)  # drho(x_n+1, v_n+1)
-                verlet_close(P, grid, ctl, dt)  # rho_n+1 = rho_1/2 + dt/2 drho
+                verlet_close(P, grid, ctl, dt, True)  # rho_n+1 = rho_1/2 + dt/2 drho
             else:
                 kick(P, W, prm, half, half)  # predicted state, with its pressure
                 evaluate(P, W, prm, grid, nbr)
@@ -566,6 +689,8 @@ def make_integrator(passes, cache=True):
         return -1
 
     it = Stepper({"prepare": prepare, "momentum": momentum, "continuity": continuity, "evaluate": evaluate,
+                  "advective_forces": advective_forces, "acoustic_forces": acoustic_forces, "wall_pressure": wall_pressure,
+                  "within_step": within_step, "reached": reached,
                   "shepard_reset": shepard_reset, "advance": advance, "initialise": initialise}, features.tag())
     for name in ("equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "drift_half", "kick", "inspect",
                  "lists_for", "copy_into"):

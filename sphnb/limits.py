@@ -56,6 +56,7 @@ def control(case, scene, limits):
     lo, hi = lo + (-math.inf,) * (3 - case.dimension), hi + (math.inf,) * (3 - case.dimension)
     return Control(
         cfl=float(case.time.cfl),
+        advective_cfl=float(case.time.advective_cfl),
         dt_const=float(min(limits["viscous"], limits["capillary"], limits["pair stiffness"], 1e30)),
         dt_fixed=float(case.time.dt),
         dt_min=float(1e-4 * min(limits.values())),

@@ -108,6 +108,13 @@ class Integrator(Choice):
     VERLET = 1, "verlet"
 
 
+class Stepping(Choice):
+    """How the time loop splits its work between time scales (sphnb.integrate)."""
+
+    SINGLE = 0, "single"  # every term at every (acoustic) step
+    DUAL = 1, "dual"  # the acoustic terms at the acoustic step, the rest at the advective step
+
+
 class Outflow(Choice):
     """What a fluid particle leaving the domain does to the run."""
 

@@ -8,6 +8,9 @@ into loop forms (sphnb.compose) and wrapped by the CPU shells (sphnb.loops).
     volume_moments    g_i, div r_i, B_i [, grad v_i]                out = (moments,)
     pair_potential    each fluid particle's pairwise surface energy out = (energy,)
     momentum_rates    dv/dt and u (Verlet's first pass)             out = (acc, xsph)
+    momentum_acoustic the acoustic forces, added to dv/dt           out = (acc,)
+    momentum_advective the other forces and u                       out = (acc, xsph)
+                      (these two with dual-criteria stepping)
     continuity_rates  drho/dt                                       out = (drho,)
     fluid_rates       both in one sweep (predictor-corrector)       out = (drho, acc, xsph)
     surface_normals   the surface normal, weight and depth          out = (moments,)
@@ -37,7 +40,8 @@ from .state import moment_layout
 # the compiled name of each pass: (spec, form)
 GATHER = {"momentum_rates": "momentum", "continuity_rates": "continuity", "fluid_rates": "rates",
           "surface_normals": "surface_normals", "surface_curvature": "surface_curvature",
-          "surface_force": "surface_force"}
+          "surface_force": "surface_force", "momentum_acoustic": "momentum_acoustic",
+          "momentum_advective": "momentum_advective"}
 ONCE = {"momentum_once": "momentum", "continuity_once": "continuity", "moments_once": "volume_moments"}
 OUTPUT_ARRAYS = {"momentum": 2, "continuity": 1, "volume_moments": 1}
 

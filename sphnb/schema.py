@@ -17,7 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Any
 
-from .options import Calibration, Integrator, LatticeKind, Outflow, Scheme, SurfaceTensionModel, VelocityField, WallModel
+from .options import Calibration, Integrator, LatticeKind, Outflow, Scheme, Stepping, SurfaceTensionModel, VelocityField, WallModel
 
 # --------------------------------------------------------------------------
 # Building blocks
@@ -301,6 +301,17 @@ SECTIONS: dict[str, tuple[Key, ...]] = {
             "predicted state; `verlet`: Stormer-Verlet on density and velocity, a momentum pass at the half-step "
             "density and a continuity pass with the new velocity (two lighter passes per step; see "
             "[Method](method.md#integrator))", choices=tuple(Integrator)),
+        Key("stepping", "choice", Stepping.SINGLE,
+            "`single`: every term at every step; `dual`: dual-criteria stepping (Zhang, Rezavand & Hu 2020), "
+            "the sort, the volume moments and the viscous, surface-tension, gravity and position-correction "
+            "terms once per advective step, and only the pressure force (with artificial viscosity and "
+            "repulsive walls) and the continuity equation at the acoustic sub-steps between (Verlet only; see "
+            "[Method](method.md#dual-criteria-stepping))", choices=tuple(Stepping)),
+        Key("advective_cfl", "number", 0.15,
+            "with `stepping = \"dual\"`: the advective step is at most this times h over the largest speed, "
+            "and no longer than the force, viscous, capillary and pair-stiffness limits; 0.25 (Zhang et al.'s, "
+            "whose h is 1.3 spacings against the paper's 1.84) let the splash's particles come to 0.39 "
+            "spacings at dx = 0.02 m", Range(0, 1, lo_open=True)),
     ),
     "output": (
         Key("directory", "string", Derived('`"runs/<name>"`'),

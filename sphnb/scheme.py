@@ -10,6 +10,10 @@ code. sphnb.passes composes and compiles the specs (gather form, each-pair-once 
     volume_moments    g_i, div r_i, B_i [, grad v_i] into the moments buffer
     pair_potential    each fluid particle's half of the pairwise surface energy
     momentum          dv/dt and the position-correction velocity u
+    momentum_acoustic, momentum_advective
+                      the same terms split by time scale, for dual-criteria stepping: the
+                      pressure force (with artificial viscosity and the repulsive walls), and
+                      the rest with u
     continuity        drho/dt
     rates             both in one sweep (the predictor-corrector)
     surface_normals, surface_curvature, surface_force
@@ -135,6 +139,27 @@ def momentum_terms(features):
     return terms + features.tension.momentum_terms(dim)
 
 
+def is_acoustic(term):
+    """Terms on the acoustic time scale, which dual-criteria stepping evaluates at every
+    sub-step: the pressure force, the artificial viscosity (proportional to the sound speed)
+    and the repulsive walls (stiff, a force of the pressure's scale). Laminar viscosity,
+    surface tension, gravity and the position-correction velocities change on the flow's
+    own time scale and are held over the advective step."""
+    return term.name in ("pressure", "artificial viscosity", "repulsive wall")
+
+
+def dual_specs(features):
+    """The momentum pass split for dual-criteria stepping: the acoustic part adds to dv/dt
+    (which holds the advective part), the advective part writes dv/dt and u."""
+    present = present_kinds(features)
+    terms = momentum_terms(features)
+    acoustic = PassSpec("momentum_acoustic", is_fluid, RATE_CHANNELS[1:2], (Output("accel", 0, add=True),),
+                        tuple(t for t in terms if is_acoustic(t)), present=present)
+    advective = PassSpec("momentum_advective", is_fluid, RATE_CHANNELS, (Output("accel", 0), Output("drift", 1)),
+                         tuple(t for t in terms if not is_acoustic(t)), present=present)
+    return {s.name: s for s in (acoustic, advective)}
+
+
 def rate_specs(features):
     """The momentum and continuity passes of Verlet, and the two in one sweep for the
     predictor-corrector."""
@@ -151,6 +176,8 @@ def rate_specs(features):
 def feature_specs(features):
     """The passes whose terms depend on the feature set."""
     specs = rate_specs(features)
+    if features.dual_stepping:
+        specs.update(dual_specs(features))
     for spec in features.tension.force_passes(features, present_kinds(features), moment_layout(features)):
         specs[spec.name] = spec
     if features.velocity_gradient:  # replaces the geometry's moments pass

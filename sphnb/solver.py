@@ -77,6 +77,7 @@ class Simulation:
         self.prm = make_params(case, self.scene, self.st_strength)
         self.ctl = control(case, self.scene, self.limits)
         self.report = np.zeros(1, REPORT)
+        self.loop_seconds = 0.0  # wall time inside the compiled time loop (`run`), frames and checkpoints apart
         self.resumed = resumed
         self.interrupted = None
         self.run_file = None
@@ -145,6 +146,12 @@ class Simulation:
             it.evaluate(s.particles, s.work, self.prm, self.grid_params, s.work.nbr)
         self.report[0]["t"] = s.t
         self.report[0]["step"] = s.step
+
+    @property
+    def advective_steps(self):
+        """The advective steps this process has begun (dual-criteria stepping; every step with
+        single stepping): each sorts the particles and computes the moments and advective forces."""
+        return int(self.report[0]["advective_steps"])
 
     def advance(self, t_stop, max_steps):
         s = self.state
@@ -279,6 +286,7 @@ class Simulation:
                     c0 = time.perf_counter()
                     status = self.advance(t_stop, steps)
                     elapsed = time.perf_counter() - c0
+                    self.loop_seconds += elapsed
                     if status >= 10:
                         raise health_failure(self.state, status, self.report, self.checkpoint_path, self.run_path)
                     self.energy_monitor.check()

@@ -85,7 +85,8 @@ def reorder_columns(dim):
 class Work(NamedTuple):
     """Buffers reused by every step: nothing is allocated inside the time loop."""
 
-    vh: np.ndarray  # (N, dim) half-step velocity (predictor-corrector; no rows with Verlet)
+    vh: np.ndarray  # (N, dim) half-step velocity (predictor-corrector), or the advective step's held
+    # acceleration (dual-criteria stepping); no rows otherwise
     rhoh: np.ndarray  # half-step density (predictor-corrector; no rows with Verlet)
     p: np.ndarray  # pressure
     c: np.ndarray  # sound speed
@@ -115,10 +116,10 @@ def moments_buffer_columns(features):
 def bytes_per_particle(dim, features):
     """The bytes a particle's rows take in Particles and Work (what allocate_work makes): the
     checkpointed arrays (x, v, acc, drift: dim floats each; rho, m, drho, pid; kind, material), the
-    half-step state of the predictor-corrector, p, c, the sort's three index arrays and the
-    moments buffer."""
+    half-step state of the predictor-corrector or the held acceleration of dual-criteria stepping,
+    p, c, the sort's three index arrays and the moments buffer."""
     checkpointed = 4 * 8 * dim + 3 * 8 + 8 + 1 + 1
-    half_step = 0 if features.verlet else 8 * dim + 8
+    half_step = 8 * dim if features.dual_stepping else 0 if features.verlet else 8 * dim + 8
     return checkpointed + half_step + 2 * 8 + 8 + 4 + 4 + 8 * moments_buffer_columns(features)
 
 
@@ -175,12 +176,13 @@ class State:
     def allocate_work(self, grid, capacity, features, materials):
         """Buffers for a run on `grid` (a grid.GridSpec) with the given feature set
         (sphnb.features.Features): the moments buffer holds grad v_i where the scheme reads it,
-        the half-step state is kept only for the predictor-corrector."""
+        the half-step state is kept only for the predictor-corrector, vh also for dual-criteria
+        stepping (its held acceleration)."""
         n, dim = self.n, self.dim
         blocks, colour_start = block_schedule(grid)
         half_step = 0 if features.verlet else n
         self.work = Work(
-            vh=np.zeros((half_step, dim)),
+            vh=np.zeros((n if features.dual_stepping else half_step, dim)),
             rhoh=np.zeros(half_step),
             p=np.zeros(n),
             c=np.zeros(n),

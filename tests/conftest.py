@@ -88,6 +88,18 @@ def whole_and_cut(case, tmp_path, t_end, steps_per_call):
     return whole, cut
 
 
+def resumed_through_checkpoint(case, tmp_path, t_mid, t_end):
+    """Run `case` to t_mid, then resume it from its checkpoint to t_end: the final checkpoint's
+    (arrays, attributes)."""
+    from sphnb.output import load_checkpoint
+    from sphnb.solver import Simulation
+
+    part = Simulation.from_case(case, out_dir=tmp_path / "part")
+    part.run(t_end=t_mid)
+    Simulation.from_checkpoint(part.checkpoint_path).run(t_end=t_end)
+    return load_checkpoint(part.checkpoint_path)
+
+
 def same_state(a, b):
     """Bit-for-bit equality of two checkpoint array dicts."""
     return all(np.array_equal(a[k], b[k]) and a[k].dtype == b[k].dtype for k in a) and set(a) == set(b)

@@ -22,7 +22,8 @@ def health_with(sim, row, position):
     s = sim.state
     saved = s.x[row].copy()
     s.x[row] = position
-    code, _ = sim.integrator.inspect(s.particles, sim.prm, s.work.materials, sim.ctl, sim.report)
+    code, _, _ = sim.integrator.inspect(s.particles, sim.prm, s.work.materials, sim.ctl, sim.report,
+                                        s.work.cell_of, False)
     s.x[row] = saved
     return code
 
@@ -67,7 +68,7 @@ def test_a_particle_just_below_a_periodic_seam_stays_in_the_domain(tmp_path):
     s.v[0] = 0.0
     s.drift[0] = 0.0
     s.acc[0] = 0.0
-    sim.integrator.drift_half(s.particles, sim.grid_params, sim.ctl, 0.0)  # Verlet's drift
+    sim.integrator.drift_half(s.particles, sim.grid_params, sim.ctl, 0.0, True)  # Verlet's drift
     length = sim.case.tank.width
     assert np.all((s.x >= 0.0) & (s.x < length))
     bad, _ = sim.integrator.sort_particles(s.particles, s.work, sim.grid_params, s.v, s.rho)

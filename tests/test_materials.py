@@ -45,8 +45,8 @@ def test_the_density_bounds_are_each_materials(tmp_path):
     report = np.zeros(1, REPORT)
     P.rho[fluid] = 1.4 * water.rho0
     P.material[fluid] = 0
-    code, dt = stepper.inspect(P, sim.prm, W.materials, sim.ctl, report)
+    code, dt, _ = stepper.inspect(P, sim.prm, W.materials, sim.ctl, report, W.cell_of, False)
     assert code == 0 and dt > 0.0
     P.material[fluid[3]] = 1
-    code, _ = stepper.inspect(P, sim.prm, W.materials, sim.ctl, report)
+    code, _, _ = stepper.inspect(P, sim.prm, W.materials, sim.ctl, report, W.cell_of, False)
     assert code == FAIL_DENSITY_HIGH and report[0]["bad"] == fluid[3]

@@ -20,7 +20,7 @@ from sphnb.scene import build_scene
 from sphnb.solver import Simulation
 from sphnb.validation import hydrostatic_metrics
 
-from conftest import CONFIGS, assert_momentum_conserved, case_from, same_state
+from conftest import CONFIGS, assert_momentum_conserved, case_from, resumed_through_checkpoint, same_state
 
 G = 9.81
 # the 3-D splash at twice its spacing: 8 000 fluid particles in the pool, 40 in the droplet
@@ -210,12 +210,8 @@ def test_3d_droplet_falls_freely_and_resume_is_bit_identical(tmp_path):
     # tank edge meets the free surface (the 2-D splash at this spacing: 0.14 m/s, at its corners)
     interior = np.all((last["x"][pool, :2] > 2 * case.h) & (last["x"][pool, :2] < 2.0 - 2 * case.h), axis=1)
     assert np.quantile(speed[interior], 0.99) < 0.05 and np.max(speed) < 0.2
-    part = Simulation.from_case(case, out_dir=tmp_path / "part")
-    part.run(t_end=0.1)
-    resumed = Simulation.from_checkpoint(part.checkpoint_path)
-    resumed.run(t_end=0.15)
     a, _ = load_checkpoint(whole.checkpoint_path)
-    b, attrs = load_checkpoint(part.checkpoint_path)
+    b, attrs = resumed_through_checkpoint(case, tmp_path, 0.1, 0.15)
     assert attrs["t"] == pytest.approx(0.15)
     assert same_state(a, b)
 

@@ -8,7 +8,9 @@ The step is the smallest of
     pair stiffness  0.25 sqrt(m / (k N_R)),  k = 3 pi s / (2R),  N_R = pi R^2 / particle area
                     (4/3 pi R^3 / particle volume in 3-D)
 The first two change every step and are evaluated in compiled code; the others are fixed
-for a run.
+for a run. With dual-criteria stepping these bound the acoustic sub-step (acoustic, force) and
+the advective step (force and the fixed limits), which is also at most
+    advective       cfl_ad h / |v|_max                (Zhang, Rezavand & Hu 2020; cfl_ad = 0.25)
 """
 import math
 
@@ -19,6 +21,14 @@ from ..jit import term as jit
 @jit
 def acoustic_limit(cfl, h, c_max, v_max):
     return cfl * h / (c_max + v_max)
+
+
+@jit
+def advective_limit(cfl_ad, h, v_max):
+    """cfl_ad h / |v|_max; unlimited at rest (the force limit then bounds the step)."""
+    if v_max > 0.0:
+        return cfl_ad * h / v_max
+    return math.inf
 
 
 @jit
