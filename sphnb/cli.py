@@ -212,9 +212,12 @@ def resume(checkpoint, end_time, threads, quiet):
 @click.argument("case_file", type=click.Path(dir_okay=False))
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE", help="Override a case value (repeatable).")
 def check(case_file, overrides):
-    """Validate CASE_FILE and print what a run would do."""
+    """Validate CASE_FILE (or a sweep file) and print what a run (or each run of the sweep) would do."""
     from .limits import memory_estimate
 
+    if _is_sweep_file(case_file):
+        _check_sweep(case_file)
+        return
     case = _load(case_file, overrides)
     sim = _simulation(case, None)
     sc = sim.scene
@@ -248,6 +251,67 @@ def check(case_file, overrides):
                     for g in case.gauges]
         lines.append(f"sampled       {'; '.join(sampled)}")
     click.echo("\n".join(lines))
+
+
+def _is_sweep_file(path):
+    """A TOML file with a [sweep] table (read loosely: a broken file is the case loader's to report)."""
+    import tomllib
+
+    try:
+        return "sweep" in tomllib.loads(Path(path).read_text())
+    except (OSError, ValueError):
+        return False
+
+
+def _load_sweep(path):
+    from .sweep import SweepError, load_sweep
+
+    try:
+        return load_sweep(path)
+    except SweepError as err:
+        _exit_with(str(err), EXIT_BAD_INPUT)
+
+
+def _check_sweep(path):
+    """List a sweep's runs with their size and an estimate of their cost."""
+    from .sweep import estimate
+    from .sweep_runner import local_workers, read_result
+
+    sweep = _load_sweep(path)
+    rows = estimate(sweep)
+    click.echo(f"sweep         {sweep.name}: {len(rows)} runs of {sweep.case_path} ({sweep.combine} of "
+               f"{len(sweep.axes)} axes, {sweep.repeats} repeat(s)), {sweep.threads} thread(s) each, into {sweep.directory}")
+    for v, n, steps, seconds in rows:
+        done = " (done)" if read_result(v.directory, v.digest) else ""
+        click.echo(f"  {v.directory.name}  {v.label}: {n} particles, about {steps} steps, "
+                   f"about {_format_seconds(seconds)}{done}")
+    total = sum(r[3] for r in rows if not read_result(r[0].directory, r[0].digest))
+    workers = local_workers(sweep.threads)
+    click.echo(f"cost          about {_format_seconds(total)} of runs left; about {_format_seconds(total / workers)} "
+               f"on {workers} local worker(s)")
+
+
+@main.command()
+@click.argument("sweep_file", type=click.Path(dir_okay=False))
+@click.option("--scheduler", metavar="ADDRESS", help="A running Dask scheduler (tcp://host:8786) instead of a local cluster.")
+@click.option("--workers", type=click.IntRange(1), help="Workers of the local cluster (default: cores / sweep.threads).")
+def sweep(sweep_file, scheduler, workers):
+    """Run every variant of SWEEP_FILE on a Dask cluster; finished runs are kept and skipped, interrupted
+    ones resume from their checkpoints. Writes results.csv, results.json and plots/ into its directory."""
+    from .sweep_runner import run_sweep
+
+    plan = _load_sweep(sweep_file)
+    try:
+        rows = run_sweep(plan, scheduler=scheduler, workers=workers, echo=click.echo)
+    except KeyboardInterrupt:
+        _exit_with("sweep interrupted: finished runs are kept in " + str(plan.directory), EXIT_INTERRUPTED)
+    except OSError as err:
+        _exit_with(_os_error_text(err, plan.directory) if err.filename else str(err), EXIT_BAD_INPUT)
+    failed = [r for r in rows if r["status"] != "ok"]
+    click.echo(f"wrote {plan.directory / 'results.csv'}, {plan.directory / 'results.json'} and {plan.directory / 'plots'}"
+               + (f"; {len(failed)} run(s) failed, first: {failed[0]['label']}: {failed[0]['message']}" if failed else ""))
+    if failed:
+        sys.exit(EXIT_UNSTABLE)
 
 
 def _surface_tension_line(case, sim):

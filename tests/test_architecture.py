@@ -15,7 +15,7 @@ LAYERS = [
     {"integrate"},  # the time loop
     {"compiled", "diagnostics", "limits", "monitors", "probes"},  # around the time loop
     {"solver"},  # the run
-    {"validation", "gates", "plots", "cli"},  # the tools
+    {"validation", "gates", "plots", "sweep", "sweep_runner", "cli"},  # the tools
 ]
 
 

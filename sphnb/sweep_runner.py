@@ -1,0 +1,377 @@
+"""Running a sweep (sphnb.sweep) on a dask.distributed cluster, and its table and plots.
+
+Each variant runs as one Dask task (`run_variant`) in its own directory, on a worker that
+runs one task at a time with the sweep's numba thread count. A task
+
+- returns the stored result at once when the directory's `result.json` has the variant's key
+  (the digest of its resolved case and sphnb's version);
+- resumes from the directory's checkpoint when `variant.json` says the checkpoint is this
+  variant's (an interrupted sweep, or a worker lost mid-run that Dask retries on another):
+  a resumed run is bit-identical to an uninterrupted one;
+- records a run that stops (a health check, the energy monitor, a bad case) with its message,
+  and the sweep goes on.
+
+`run_sweep` starts an embedded local cluster (workers x threads per run within the cores)
+unless given a scheduler address, shows progress (done, running, failed, an ETA and the
+dashboard's address), and writes the table (`results.csv`, `results.json`) and the plots
+(`plots/`) into the sweep's directory, also after Ctrl-C, with every finished result.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+import time
+from pathlib import Path
+
+import numpy as np
+
+from . import __version__
+from .sweep import RUN_METRICS, variants
+
+RESULT = "result.json"
+VARIANT = "variant.json"
+RETRIES = 2  # a task whose worker is lost runs again this many times, from its checkpoint
+
+
+def _write_json(path, content):
+    """Write JSON through a temporary file and a rename: a reader sees the old file or the new."""
+    tmp = path.with_suffix(".tmp")
+    tmp.write_text(json.dumps(content, indent=1, default=float))
+    os.replace(tmp, path)
+
+
+def read_result(directory, digest):
+    """The stored result of a finished run of the variant with this key, or None."""
+    try:
+        row = json.loads((Path(directory) / RESULT).read_text())
+    except (OSError, ValueError):
+        return None
+    return row if row.get("digest") == digest and row.get("version") == __version__ else None
+
+
+def task_of(sweep, variant):
+    """What a worker needs to run one variant (plain data)."""
+    return {"case_path": str(sweep.case_path), "overrides": list(variant.overrides), "directory": str(variant.directory),
+            "digest": variant.digest, "threads": sweep.threads, "metrics": list(sweep.metrics),
+            "index": variant.index, "repeat": variant.repeat, "settings": [list(s) for s in variant.settings],
+            "label": variant.label}
+
+
+def run_variant(task):
+    """Run one variant to its end (on a worker): its result row, also written to result.json."""
+    import numba
+
+    from .case import CaseError, load_case
+    from .limits import ConfigurationError
+    from .monitors import SimulationError
+    from .output import CheckpointError, OutputError
+    from .solver import Simulation
+
+    out = Path(task["directory"])
+    done = read_result(out, task["digest"])
+    if done is not None:
+        return {**done, "skipped": True}
+    numba.set_num_threads(max(1, min(task["threads"], numba.config.NUMBA_NUM_THREADS)))
+    out.mkdir(parents=True, exist_ok=True)
+    mine = _checkpoint_is_mine(out, task["digest"])
+    _write_json(out / VARIANT, {"digest": task["digest"], "version": __version__, "overrides": task["overrides"]})
+    row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
+    row.update(version=__version__, status="ok", message="", resumed=False, skipped=False)
+    sim = None
+    try:
+        case = load_case(task["case_path"], overrides=task["overrides"])
+        _compile_first(task, case, out)
+    except (SimulationError, ConfigurationError, CaseError, OSError, ValueError):
+        pass  # the run below meets the same error and records it
+    t0 = time.perf_counter()
+    try:
+        case = load_case(task["case_path"], overrides=task["overrides"])
+        checkpoint = out / "checkpoint.h5"
+        if mine and checkpoint.is_file():
+            sim = Simulation.from_checkpoint(checkpoint)
+            row["resumed"] = True
+            sim.run()
+        else:
+            sim = Simulation.from_case(case, out_dir=out)
+            sim.run(overwrite=True)
+    except (SimulationError, ConfigurationError, CaseError, CheckpointError, OutputError, OSError, ValueError) as err:
+        row.update(status="failed", message=" ".join(str(err).split()))
+    row["wall_time"] = time.perf_counter() - t0
+    row["metrics"] = measure(task["metrics"], sim, row) if sim is not None else {}
+    _write_json(out / RESULT, row)
+    return row
+
+
+#: a run of no length of a case (path, overrides as JSON, scratch directory): compiles its feature set into numba's cache
+COMPILE_SCRIPT = """
+import json, sys
+from sphnb.case import load_case
+from sphnb.solver import Simulation
+case = load_case(sys.argv[1], overrides=json.loads(sys.argv[2]))
+Simulation.from_case(case, out_dir=sys.argv[3]).run(t_end=1e-9 * case.time.end, overwrite=True)
+"""
+
+
+def _compile_first(task, case, out):
+    """Compile the case's code, where numba's cache does not hold it yet, in a child process with a
+    run of no length: the worker then loads it from the cache, as every later run does (code
+    compiled in the process that runs it measured up to 1.7 times slower, docs/performance.md), and
+    the run's wall time is its own."""
+    import shutil
+    import subprocess
+    import sys
+
+    from .compiled import is_compiled
+    from .features import features_for
+
+    if is_compiled(features_for(case)):
+        return
+    scratch = out / "compile"
+    try:
+        subprocess.run([sys.executable, "-c", COMPILE_SCRIPT, task["case_path"], json.dumps(task["overrides"]),
+                        str(scratch)], capture_output=True, check=False, timeout=3600)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+
+
+def _checkpoint_is_mine(out, digest):
+    try:
+        return json.loads((out / VARIANT).read_text()).get("digest") == digest
+    except (OSError, ValueError):
+        return False
+
+
+def measure(metrics, sim, row):
+    """The sweep's metrics of a (finished or stopped) run: NaN where a metric has no value."""
+    from .plots import time_series
+
+    values = {}
+    series = None
+    for name in metrics:
+        if name in RUN_METRICS:
+            values[name] = _run_metric(name, sim, row)
+            continue
+        head, _, rest = name.partition(":")
+        try:
+            if head == "validation":
+                values[name] = _validation_metric(rest, sim)
+                continue
+            if series is None:
+                series = time_series(sim.run_path)
+            values[name] = _reduce(head, _attribute(rest, series, sim.case))
+        except (KeyError, ValueError, OSError, ArithmeticError):
+            values[name] = math.nan
+    return values
+
+
+def _run_metric(name, sim, row):
+    return {"steps": sim.state.step, "advective_steps": sim.advective_steps, "wall_time": row["wall_time"],
+            "loop_time": sim.loop_seconds, "particles": sim.state.n, "t_end": sim.state.t}[name]
+
+
+def _attribute(name, series, case):
+    """A frame attribute over time; crater_depth[.GAUGE] is the fluid's undisturbed level minus the
+    gauge's surface height (the `impact` gauge by default)."""
+    if name == "crater_depth" or name.startswith("crater_depth."):
+        gauge = name.partition(".")[2] or "impact"
+        level = max(block.upper[case.vertical] for block in case.fluids)
+        return level - series[f"gauge.{gauge}.height"]
+    return series[name]
+
+
+def _reduce(how, values):
+    values = np.asarray(values, dtype=float)
+    if how == "final":
+        return float(values[-1])
+    if how == "max":
+        return float(np.nanmax(values))
+    if how == "min":
+        return float(np.nanmin(values))
+    return float(np.nanmax(np.abs(values / values[0] - 1.0)))  # drift
+
+
+def _validation_metric(text, sim):
+    from .validation import CASES
+
+    case_name, metric = text.split(".", 1)
+    return float(CASES[case_name].metric(sim.run_path, sim.case)[metric])
+
+
+# ------------------------------------------------------------------ the cluster
+
+
+def local_workers(threads):
+    """Workers of the embedded cluster: as many as the cores hold at `threads` numba threads each."""
+    return max(1, (os.cpu_count() or 1) // max(1, threads))
+
+
+def run_sweep(sweep, scheduler=None, workers=None, echo=print):
+    """Run every variant of the sweep not yet finished; returns the rows of every variant (the
+    table, also written to the sweep's directory). KeyboardInterrupt stops it after writing the
+    table of what finished."""
+    import logging
+
+    from dask.distributed import Client, LocalCluster, as_completed
+
+    logging.getLogger("distributed").setLevel(logging.ERROR)  # the nannies' notes on closing workers
+    runs = variants(sweep)
+    sweep.directory.mkdir(parents=True, exist_ok=True)
+    rows = {v.directory.name: read_result(v.directory, v.digest) for v in runs}
+    todo = [v for v in runs if rows[v.directory.name] is None]
+    echo(f"sweep {sweep.name}: {len(runs)} runs, {len(runs) - len(todo)} already done, {len(todo)} to run")
+    if todo:
+        cluster = None
+        if scheduler:
+            client = Client(scheduler)
+        else:
+            # each worker process starts numba with the sweep's thread count (its pool is made at import)
+            cluster = LocalCluster(n_workers=workers or local_workers(sweep.threads), threads_per_worker=1,
+                                   processes=True, dashboard_address=":0",
+                                   env={"NUMBA_NUM_THREADS": str(sweep.threads)})
+            client = Client(cluster)
+        try:
+            echo(f"dask dashboard: {client.dashboard_link}")
+            futures = {client.submit(run_variant, task_of(sweep, v), key=f"sphnb-{sweep.name}-{v.directory.name}-{v.digest}",
+                                     retries=RETRIES, pure=False): v for v in todo}
+            _follow(futures, rows, len(client.scheduler_info()["workers"]), echo, as_completed)
+        except KeyboardInterrupt:
+            echo("interrupted: the finished runs are kept; run the sweep again to go on")
+            raise
+        finally:
+            write_table(sweep, runs, rows)
+            client.close()
+            if cluster is not None:
+                cluster.close()
+    else:
+        write_table(sweep, runs, rows)
+    return [rows[v.directory.name] for v in runs]
+
+
+def _follow(futures, rows, n_workers, echo, as_completed):
+    start = time.perf_counter()
+    done = failed = 0
+    total = len(futures)
+    for future in as_completed(futures):
+        v = futures[future]
+        try:
+            row = future.result()
+        except Exception as err:  # the task itself failed (not the run: that is a result), e.g. a worker lost too often
+            row = {"index": v.index, "repeat": v.repeat, "settings": [list(s) for s in v.settings], "label": v.label,
+                   "digest": v.digest, "directory": str(v.directory), "status": "failed",
+                   "message": " ".join(f"{type(err).__name__}: {err}".split()), "metrics": {}}
+        rows[v.directory.name] = row
+        done += 1
+        failed += row.get("status") != "ok"
+        elapsed = time.perf_counter() - start
+        left = total - done
+        eta = elapsed / done * left if done else math.nan
+        echo(f"[{done}/{total}] {row['status']:6s} {v.label}  ({min(left, n_workers)} running, {failed} failed, "
+             f"ETA {eta:.0f} s)")
+
+
+# ------------------------------------------------------------------ the table and plots
+
+
+def table_rows(sweep, runs, rows):
+    """One flat row per variant: its settings, status, wall time and metrics (None: not run)."""
+    keys = [k for axis in sweep.axes for k in axis.keys]
+    out = []
+    for v in runs:
+        row = rows.get(v.directory.name)
+        flat = {"index": v.index, "repeat": v.repeat, **dict(v.settings)}
+        flat["status"] = row["status"] if row else "not run"
+        flat["message"] = row.get("message", "") if row else ""
+        flat["wall_time"] = row.get("wall_time", math.nan) if row else math.nan
+        for m in sweep.metrics:
+            flat[m] = (row or {}).get("metrics", {}).get(m, math.nan)
+        flat["directory"] = str(v.directory)
+        out.append({k: flat[k] for k in ["index", "repeat", *keys, "status", "message", "wall_time", *sweep.metrics,
+                                         "directory"] if k in flat})
+    return out
+
+
+def write_table(sweep, runs, rows):
+    table = table_rows(sweep, runs, rows)
+    with open(sweep.directory / "results.csv", "w", newline="") as f:
+        writer = csv.DictWriter(f, fieldnames=list(table[0]))
+        writer.writeheader()
+        writer.writerows(table)
+    _write_json(sweep.directory / "results.json", {"sweep": sweep.name, "source": sweep.source, "rows": table})
+    try:
+        write_plots(sweep, table)
+    except ImportError:  # matplotlib is a dependency; a broken install loses only the pictures
+        pass
+    return table
+
+
+def observed_order(spacings, values):
+    """The observed order of convergence from the three finest of a resolution ladder with a
+    constant ratio r: p = ln(|m1 - m2| / |m2 - m3|) / ln r (m3 the finest); None without one."""
+    pairs = sorted((s, m) for s, m in zip(spacings, values) if math.isfinite(m))
+    if len(pairs) < 3:
+        return None
+    (s3, m3), (s2, m2), (s1, m1) = pairs[:3]
+    r1, r2 = s1 / s2, s2 / s3
+    if not (r1 > 1.0 and abs(r1 / r2 - 1.0) < 1e-6) or m2 == m3 or m1 == m2:
+        return None
+    return math.log(abs(m1 - m2) / abs(m2 - m3)) / math.log(r1)
+
+
+def write_plots(sweep, table):
+    """Each metric against each numeric swept key (log-log with the observed order for the
+    lattice spacing), and each metric against wall time, one series per value of the other keys."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    folder = sweep.directory / "plots"
+    folder.mkdir(exist_ok=True)
+    ok = [r for r in table if r["status"] == "ok"]
+    keys = [k for axis in sweep.axes for k in axis.keys]
+    metrics = [m for m in sweep.metrics if m != "wall_time"]
+    for m in metrics:
+        for key in keys:
+            if not all(isinstance(r[key], (int, float)) and not isinstance(r[key], bool) for r in ok) or not ok:
+                continue
+            others = [k for k in keys if k != key]
+            fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=110)
+            for group, members in _groups(ok, others).items():
+                xs = [r[key] for r in members]
+                ys = [r[m] for r in members]
+                label = group or None
+                if key == "lattice.spacing":
+                    p = observed_order(xs, ys)
+                    label = (label + ", " if label else "") + (f"observed order {p:.2f}" if p is not None else "")
+                ax.plot(xs, ys, "o-", label=label or None)
+            _save(plt, fig, ax, folder / f"{_file_name(m)}_vs_{_file_name(key)}.png", key, m, key == "lattice.spacing")
+        fig, ax = plt.subplots(figsize=(5.5, 3.8), dpi=110)
+        for group, members in _groups(ok, [k for k in keys if k != "lattice.spacing"]).items():
+            ax.plot([r["wall_time"] for r in members], [r[m] for r in members], "o-", label=group or None)
+        _save(plt, fig, ax, folder / f"{_file_name(m)}_vs_wall_time.png", "wall time (s)", m, True)
+
+
+def _save(plt, fig, ax, path, xlabel, ylabel, log_x):
+    if log_x:
+        ax.set_xscale("log")
+    ax.set_xlabel(xlabel)
+    ax.set_ylabel(ylabel)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=7)
+    fig.tight_layout()
+    fig.savefig(path)
+    plt.close(fig)
+
+
+def _groups(rows, keys):
+    groups = {}
+    for r in rows:
+        label = ", ".join(f"{k}={r[k]}" for k in keys)
+        groups.setdefault(label, []).append(r)
+    return groups
+
+
+def _file_name(text):
+    return "".join(c if c.isalnum() else "_" for c in text)
