@@ -32,7 +32,7 @@ from .sweep import RUN_METRICS, variants
 
 RESULT = "result.json"
 VARIANT = "variant.json"
-RETRIES = 2  # a task whose worker is lost runs again this many times, from its checkpoint
+RETRIES = 2  # a task that raises runs again this many times (a lost worker's task is rescheduled by Dask itself)
 
 
 def _write_json(path, content):
