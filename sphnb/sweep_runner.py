@@ -18,10 +18,13 @@ dashboard's address), and writes the table (`results.csv`, `results.json`) and t
 """
 from __future__ import annotations
 
+import contextlib
 import csv
 import json
 import math
 import os
+import signal
+import threading
 import time
 from pathlib import Path
 
@@ -226,10 +229,12 @@ def run_sweep(sweep, scheduler=None, workers=None, echo=print):
         if scheduler:
             client = Client(scheduler)
         else:
-            # each worker process starts numba with the sweep's thread count (its pool is made at import)
-            cluster = LocalCluster(n_workers=workers or local_workers(sweep.threads), threads_per_worker=1,
-                                   processes=True, dashboard_address=":0",
-                                   env={"NUMBA_NUM_THREADS": str(sweep.threads)})
+            # each worker process starts numba with the sweep's thread count (its pool is made at import),
+            # and ignores Ctrl-C, which this process handles: it closes the cluster after writing the table
+            with _workers_ignore_interrupts():
+                cluster = LocalCluster(n_workers=workers or local_workers(sweep.threads), threads_per_worker=1,
+                                       processes=True, dashboard_address=":0",
+                                       env={"NUMBA_NUM_THREADS": str(sweep.threads)})
             client = Client(cluster)
         try:
             echo(f"dask dashboard: {client.dashboard_link}")
@@ -247,6 +252,23 @@ def run_sweep(sweep, scheduler=None, workers=None, echo=print):
     else:
         write_table(sweep, runs, rows)
     return [rows[v.directory.name] for v in runs]
+
+
+@contextlib.contextmanager
+def _workers_ignore_interrupts():
+    """SIGINT ignored while the worker processes start: they inherit it (Python then installs no
+    KeyboardInterrupt handler of its own), so a Ctrl-C at the terminal, which reaches the whole
+    process group, stops only this process's loop. They also inherit Dask's log level for them
+    (errors only, unless the environment sets one): a cancelled task is not news."""
+    os.environ.setdefault("DASK_LOGGING__DISTRIBUTED", "error")
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def _follow(futures, rows, n_workers, echo, as_completed):

@@ -159,3 +159,32 @@ def test_a_worker_killed_during_a_run_has_it_resumed_to_the_same_bits(tmp_path):
     assert busy and rows and rows[0]["status"] == "ok" and rows[0]["resumed"], rows
     final, attrs = load_checkpoint(run.directory / "checkpoint.h5")
     assert attrs["t"] == pytest.approx(0.6) and same_state(expected, final)
+
+
+def test_ctrl_c_stops_the_sweep_keeping_what_finished(tmp_path):
+    """SIGINT to the whole process group of `sphnb sweep` (what Ctrl-C at a terminal does) once a
+    run has finished: exit 130 with one line and no traceback from it or its workers, the table
+    written with the finished run; the same command again finishes the rest."""
+    import glob
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    path = sweep_file(tmp_path, '[[axis]]\nkey = "physics.alpha"\nvalues = [0.01, 0.02, 0.03, 0.04, 0.05]\n', "intr")
+    path.write_text(path.read_text().replace('"time.end=0.05"', '"time.end=0.8"'))
+    command = [sys.executable, "-m", "sphnb.cli", "sweep", str(path), "--workers", "2"]
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    deadline = time.time() + 300
+    while not glob.glob(str(tmp_path / "intr" / "*" / RESULT)) and time.time() < deadline:
+        time.sleep(0.05)
+    os.killpg(p.pid, signal.SIGINT)
+    out, _ = p.communicate(timeout=300)
+    assert p.returncode == 130, out
+    assert "Traceback" not in out and out.splitlines()[-1].startswith("sphnb: error: sweep interrupted")
+    table = json.loads((tmp_path / "intr" / "results.json").read_text())["rows"]
+    assert any(r["status"] == "ok" for r in table)
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stdout + again.stderr
+    table = json.loads((tmp_path / "intr" / "results.json").read_text())["rows"]
+    assert [r["status"] for r in table] == ["ok"] * 5
