@@ -245,10 +245,12 @@ def run_sweep(sweep, scheduler=None, workers=None, echo=print):
             echo("interrupted: the finished runs are kept; run the sweep again to go on")
             raise
         finally:
-            write_table(sweep, runs, rows)
             client.close()
             if cluster is not None:
                 cluster.close()
+            for v in runs:  # runs that finished before their completion reached this process
+                rows[v.directory.name] = rows[v.directory.name] or read_result(v.directory, v.digest)
+            write_table(sweep, runs, rows)
     else:
         write_table(sweep, runs, rows)
     return [rows[v.directory.name] for v in runs]

@@ -69,7 +69,7 @@ def test_full_disk_while_writing_a_frame_keeps_earlier_output(tmp_path, monkeypa
 
 # ------------------------------------------------------------------ fuzzing the loader
 
-CONFIG_FILES = sorted(CONFIGS.rglob("*.toml"))
+CONFIG_FILES = sorted(p for p in CONFIGS.rglob("*.toml") if "sweeps" not in p.parts)  # case files, not sweeps
 #: the edges of the float range, and integers beyond what a float or a 64-bit integer holds
 EDGE_FLOATS = (1e308, -1e308, 5e-324, -5e-324, 1e-300, 2.2e-308, -0.0, 1e-320, 1e154, 1e-154)
 EDGE_INTS = (2**63 - 1, -(2**63), 10**20, 10**400)
