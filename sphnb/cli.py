@@ -281,11 +281,12 @@ def _check_sweep(path):
     rows = estimate(sweep)
     click.echo(f"sweep         {sweep.name}: {len(rows)} runs of {sweep.case_path} ({sweep.combine} of "
                f"{len(sweep.axes)} axes, {sweep.repeats} repeat(s)), {sweep.threads} thread(s) each, into {sweep.directory}")
+    total = 0.0
     for v, n, steps, seconds in rows:
-        done = " (done)" if read_result(v.directory, v.digest) else ""
+        done = read_result(v.directory, v.digest) is not None
+        total += 0.0 if done else seconds
         click.echo(f"  {v.directory.name}  {v.label}: {n} particles, about {steps} steps, "
-                   f"about {_format_seconds(seconds)}{done}")
-    total = sum(r[3] for r in rows if not read_result(r[0].directory, r[0].digest))
+                   f"about {_format_seconds(seconds)}{' (done)' if done else ''}")
     workers = local_workers(sweep.threads)
     click.echo(f"cost          about {_format_seconds(total)} of runs left; about {_format_seconds(total / workers)} "
                f"on {workers} local worker(s)")

@@ -477,28 +477,39 @@ def make_integrator(passes, cache=True):
     jit = nb.njit(cache=cache, error_model="numpy")
 
     @jit
+    def wall_pressure(P, W, prm, grid, nbr):
+        """The dummy walls' p, rho and c from the fluid around them (also alone at the sub-steps
+        of dual-criteria stepping, whose moments are held)."""
+        wall_state(fields(P, W), prm, grid, (W.p, P.rho, W.c), nbr)
+
+    @jit
     def prepare(P, W, prm, grid, nbr):
         """What the pair loops read besides the particles' own state: the dummy-wall state (the
         fluid's Tait pressure and sound speed are already current: the kicks and `initialise`
         compute them) and, where the surface-tension model, shifting or the kernel correction
         read them, the volume moments."""
-        S = fields(P, W)
         if DUMMY:
-            wall_state(S, prm, grid, (W.p, P.rho, W.c), nbr)
+            wall_pressure(P, W, prm, grid, nbr)
         if MOMENTS:
-            volume_moments(S, prm, grid, (W.moments,), nbr)
+            volume_moments(fields(P, W), prm, grid, (W.moments,), nbr)
+
+    @jit
+    def surface_tension_force(P, W, prm, grid, nbr, acc):
+        """The surface-tension model's own passes, after the moments pass: the surface geometry,
+        then the force added to `acc` (physics.csf)."""
+        S = fields(P, W)
+        surface_normals(S, prm, grid, (W.moments,), nbr)
+        surface_curvature(S, prm, grid, (W.moments,), nbr)
+        surface_force(S, prm, grid, (acc,), nbr)
 
     @jit
     def advective_forces(P, W, prm, grid, nbr):
         """Dual-criteria stepping, once per advective step after `prepare`: the forces off the
         acoustic time scale (held in W.vh: viscosity, surface tension, gravity) and the
         position-correction velocity u."""
-        S = fields(P, W)
-        momentum_advective(S, prm, grid, (W.vh, P.drift), nbr)
-        if SURFACE_FORCE:  # after the moments pass: the surface geometry, then the force (physics.csf)
-            surface_normals(S, prm, grid, (W.moments,), nbr)
-            surface_curvature(S, prm, grid, (W.moments,), nbr)
-            surface_force(S, prm, grid, (W.vh,), nbr)
+        momentum_advective(fields(P, W), prm, grid, (W.vh, P.drift), nbr)
+        if SURFACE_FORCE:
+            surface_tension_force(P, W, prm, grid, nbr, W.vh)
 
     @jit
     def acoustic_forces(P, W, prm, grid, nbr):
@@ -508,27 +519,18 @@ def make_integrator(passes, cache=True):
         momentum_acoustic(fields(P, W), prm, grid, (P.acc,), nbr)
 
     @jit
-    def wall_pressure(P, W, prm, grid, nbr):
-        """The dummy walls' p, rho and c from the fluid around them (a sub-step of dual-criteria
-        stepping: the fluid's pressure has changed, the moments are held)."""
-        wall_state(fields(P, W), prm, grid, (W.p, P.rho, W.c), nbr)
-
-    @jit
     def momentum(P, W, prm, grid, nbr):
         """Acceleration and position-correction velocity (with the predictor-corrector also
         drho/dt), after `prepare`: Verlet's first pass."""
-        S = fields(P, W)
         if DUAL:
             advective_forces(P, W, prm, grid, nbr)
             acoustic_forces(P, W, prm, grid, nbr)
         elif VERLET:
-            momentum_rates(S, prm, grid, (P.acc, P.drift), nbr)
+            momentum_rates(fields(P, W), prm, grid, (P.acc, P.drift), nbr)
         else:
-            fluid_rates(S, prm, grid, (P.drho, P.acc, P.drift), nbr)
-        if SURFACE_FORCE and not DUAL:  # after the moments pass: the surface geometry, then the force (physics.csf)
-            surface_normals(S, prm, grid, (W.moments,), nbr)
-            surface_curvature(S, prm, grid, (W.moments,), nbr)
-            surface_force(S, prm, grid, (P.acc,), nbr)
+            fluid_rates(fields(P, W), prm, grid, (P.drho, P.acc, P.drift), nbr)
+        if SURFACE_FORCE and not DUAL:  # dual stepping adds it in advective_forces
+            surface_tension_force(P, W, prm, grid, nbr, P.acc)
 
     @jit
     def continuity(P, W, prm, grid, nbr):
@@ -690,6 +692,7 @@ def make_integrator(passes, cache=True):
 
     it = Stepper({"prepare": prepare, "momentum": momentum, "continuity": continuity, "evaluate": evaluate,
                   "advective_forces": advective_forces, "acoustic_forces": acoustic_forces, "wall_pressure": wall_pressure,
+                  "surface_tension_force": surface_tension_force,
                   "within_step": within_step, "reached": reached,
                   "shepard_reset": shepard_reset, "advance": advance, "initialise": initialise}, features.tag())
     for name in ("equation_of_state", "fields", "reorder", "sort_particles", "kick_drift", "drift_half", "kick", "inspect",

@@ -139,24 +139,17 @@ def momentum_terms(features):
     return terms + features.tension.momentum_terms(dim)
 
 
-def is_acoustic(term):
-    """Terms on the acoustic time scale, which dual-criteria stepping evaluates at every
-    sub-step: the pressure force, the artificial viscosity (proportional to the sound speed)
-    and the repulsive walls (stiff, a force of the pressure's scale). Laminar viscosity,
-    surface tension, gravity and the position-correction velocities change on the flow's
-    own time scale and are held over the advective step."""
-    return term.name in ("pressure", "artificial viscosity", "repulsive wall")
-
-
 def dual_specs(features):
-    """The momentum pass split for dual-criteria stepping: the acoustic part adds to dv/dt
-    (which holds the advective part), the advective part writes dv/dt and u."""
+    """The momentum pass split for dual-criteria stepping by each term's record (Term.acoustic):
+    the acoustic part (the pressure force, artificial viscosity, proportional to the sound speed,
+    and the stiff repulsive walls) adds to dv/dt, which holds the advective part (laminar
+    viscosity, surface tension, gravity), written with u by the advective pass."""
     present = present_kinds(features)
     terms = momentum_terms(features)
     acoustic = PassSpec("momentum_acoustic", is_fluid, RATE_CHANNELS[1:2], (Output("accel", 0, add=True),),
-                        tuple(t for t in terms if is_acoustic(t)), present=present)
+                        tuple(t for t in terms if t.acoustic), present=present)
     advective = PassSpec("momentum_advective", is_fluid, RATE_CHANNELS, (Output("accel", 0), Output("drift", 1)),
-                         tuple(t for t in terms if not is_acoustic(t)), present=present)
+                         tuple(t for t in terms if not t.acoustic), present=present)
     return {s.name: s for s in (acoustic, advective)}
 
 

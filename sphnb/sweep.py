@@ -106,12 +106,13 @@ class Variant:
 
     @property
     def label(self):
-        text = ", ".join(f"{k}={_text(v)}" for k, v in self.settings) or "base case"
+        text = settings_text(self.settings) or "base case"
         return text + (f" (repeat {self.repeat + 1})" if self.repeat else "")
 
 
-def _text(value):
-    return json.dumps(value) if isinstance(value, str) else f"{value!r}"
+def settings_text(settings):
+    """key=value, ... of an axis point (strings quoted)."""
+    return ", ".join(f"{k}={json.dumps(v) if isinstance(v, str) else repr(v)}" for k, v in settings)
 
 
 def _override(key, value):
@@ -273,8 +274,7 @@ def variants(sweep):
         try:
             case = load_case(sweep.case_path, overrides=list(overrides))
         except CaseError as err:
-            label = ", ".join(f"{k}={_text(v)}" for k, v in settings)
-            raise SweepError(f"{sweep.source}: run {index} ({label}): {err}") from None
+            raise SweepError(f"{sweep.source}: run {index} ({settings_text(settings)}): {err}") from None
         digest = case_digest(case)
         for repeat in range(sweep.repeats):
             name = f"{index:03d}" + (f"-r{repeat}" if sweep.repeats > 1 else "")

@@ -83,14 +83,11 @@ def run_variant(task):
     row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
     row.update(version=__version__, status="ok", message="", resumed=False, skipped=False)
     sim = None
-    try:
-        case = load_case(task["case_path"], overrides=task["overrides"])
-        _compile_first(task, case, out)
-    except (SimulationError, ConfigurationError, CaseError, OSError, ValueError):
-        pass  # the run below meets the same error and records it
     t0 = time.perf_counter()
     try:
         case = load_case(task["case_path"], overrides=task["overrides"])
+        _compile_first(task, case, out)
+        t0 = time.perf_counter()  # the run's own wall time, its compilation apart
         checkpoint = out / "checkpoint.h5"
         if mine and checkpoint.is_file():
             sim = Simulation.from_checkpoint(checkpoint)

@@ -26,6 +26,10 @@ such contribution as a record:
                 multiply by the kernel gradient, in list order
     within      (r2, prm) -> bool: the term acts only this close (the pairwise surface
                 tension's range); gather passes give it a second, shorter sweep
+    acoustic    the term changes on the acoustic time scale (the pressure force, artificial
+                viscosity, stiff repulsive walls): dual-criteria stepping evaluates it at every
+                sub-step, and holds the others over the advective step (docs/method.md,
+                "Dual-criteria stepping")
 
 `sums` and the values `pair`, `mirror`, `start` and `finish` take and return are a single
 value for one channel and a tuple for several, in the order listed. Inside `pair`, `q` is
@@ -90,6 +94,7 @@ class Term(NamedTuple):
     finish: object = None
     along_gradient: bool = False
     within: object = None
+    acoustic: bool = False
 
 
 class PassSpec(NamedTuple):

@@ -54,7 +54,7 @@ def pressure_term(kernel_correction):
     needs = {"vol", "p_star", "rho"}
     if not kernel_correction:
         return Term("pressure", FLUID_AND_WALLS, own={"inv_rho"}, mirror_own={"vol"}, needs=needs, sums=("accel",),
-                    pair=factor, mirror=mirror_factor, along_gradient=True)
+                    pair=factor, mirror=mirror_factor, along_gradient=True, acoustic=True)
 
     @inline
     def pair(q, own, prm, a):
@@ -66,7 +66,7 @@ def pressure_term(kernel_correction):
 
     return Term("pressure", FLUID_AND_WALLS, own={"inv_rho"}, mirror_own={"vol"}, needs=needs | {"grad_c"},
                 sums=("accel",),
-                pair=pair, mirror=mirror)
+                pair=pair, mirror=mirror, acoustic=True)
 
 
 def gravity_term(dim):

@@ -43,7 +43,7 @@ def artificial_viscosity_term():
         return own.m * pi(q, own, prm)
 
     return Term("artificial viscosity", FLUID_AND_WALLS, own={"v", "c"}, mirror_own={"m"}, needs={"v_pair", "c", "m", "rho_bar"},
-                sums=("accel",), pair=factor, mirror=mirror_factor, along_gradient=True)
+                sums=("accel",), pair=factor, mirror=mirror_factor, along_gradient=True, acoustic=True)
 
 
 def laminar_viscosity_term(free_slip):

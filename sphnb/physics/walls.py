@@ -117,4 +117,4 @@ def repulsive_wall_term():
     def pair(q, own, prm, a):
         return axpy(a, lennard_jones_wall(q.r, prm.lj_r0, prm.lj_d), q.d)
 
-    return Term("repulsive wall", REPULSIVE_ONLY, needs={"r"}, sums=("accel",), pair=pair)
+    return Term("repulsive wall", REPULSIVE_ONLY, needs={"r"}, sums=("accel",), pair=pair, acoustic=True)
