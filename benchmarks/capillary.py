@@ -27,6 +27,7 @@ from common import figure, print_table, save_figure, write_json  # noqa: E402
 
 from sphnb import gates  # noqa: E402
 from sphnb import validation as V  # noqa: E402
+from sphnb import validation_runs as R  # noqa: E402
 from sphnb.case import load_case  # noqa: E402
 from sphnb.output import list_frames  # noqa: E402
 
@@ -100,7 +101,7 @@ def run_row(name, label, overrides, out, reuse):
     if path is not None:
         metrics, status, wall = vcase.metric(path, case), "ok (reused)", float("nan")
     else:
-        record = V.run_one(vcase, (key, 0.0, overrides), "csf", out)
+        record = R.run_one(vcase, (key, 0.0, overrides), "csf", out)
         metrics, status, wall = record["metrics"], record["status"], record["wall_s"]
         if not metrics:  # a stopped run is a result: what it recorded up to the stop
             path = next((f for f in (out / name / "csf" / key).glob("*.h5") if f.name != "checkpoint.h5"), None)

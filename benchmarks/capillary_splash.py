@@ -3,6 +3,7 @@ pool at 1.5 m/s (We 62, Fr 115), where surface tension shapes the crater and the
 
     python benchmarks/capillary_splash.py [--spacings 0.0001,0.00007] [--sigmas 0,0.0728,0.1456]
                                           [--out runs/capillary_splash] [--set KEY=VALUE ...] [--reuse]
+                                          [--workers N | --scheduler ADDRESS]
 
 Every sigma runs at the first (coarsest) spacing, and the case's own sigma at every spacing
 (h = 1.84 x the staggered lattice's nearest-neighbour distance, as in the case file). From the
@@ -12,7 +13,8 @@ below the undisturbed level against time, its deepest point and when, the jet th
 drop's lowest particle 0.1 to 0.9 D/U after contact) against U/2, the smallest particle gap
 and the largest drift of the fluid area. A run the energy monitor stops is reported with the
 time it reached. It prints a table, writes JSON with the curves to OUT/capillary_splash.json
-and plots the crater-depth curves to OUT/capillary_splash_crater.png.
+and plots the crater-depth curves to OUT/capillary_splash_crater.png. The runs go through sphnb's
+sweep runner: one after another here, or with --workers on a local Dask cluster.
 """
 import argparse
 import json
@@ -24,11 +26,11 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "benchmarks"))
 
-from common import figure, save_figure  # noqa: E402
+from common import figure, run_record, run_tasks, runner_options, save_figure  # noqa: E402
 from splash_convergence import analyse, rms_between  # noqa: E402
 
 from sphnb.case import load_case  # noqa: E402
-from sphnb.solver import timed_run  # noqa: E402
+from sphnb.sweep_runner import make_task  # noqa: E402
 
 CONFIG = ROOT / "configs" / "capillary_splash.toml"
 
@@ -58,27 +60,25 @@ def main():
     ap.add_argument("--out", default="runs/capillary_splash")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case override for every run")
     ap.add_argument("--reuse", action="store_true",
-                    help="analyse the runs already in OUT (each leaves run.json) instead of running them again")
+                    help="keep the runs already finished in OUT (the same case and sphnb version) instead of running "
+                         "them again, and resume interrupted ones")
+    runner_options(ap)
     a = ap.parse_args()
     out = Path(a.out)
     spacings = [float(v) for v in a.spacings.split(",")]
     sigmas = [float(v) for v in a.sigmas.split(",")]
     own_sigma = load_case(CONFIG).physics.surface_tension
     runs = [(spacings[0], s) for s in sigmas] + [(dx, own_sigma) for dx in spacings[1:]]
+    cases = [load_case(CONFIG, overrides=overrides_for(spacing, sigma, a.set)) for spacing, sigma in runs]
+    tasks = [make_task(CONFIG, overrides_for(spacing, sigma, a.set), out / f"sigma={sigma:g}" / f"dx={spacing:g}",
+                       metrics=("steps", "particles", "t_end"), case=case, fresh=not a.reuse,
+                       label=f"sigma={sigma:g} dx={spacing:g}") for (spacing, sigma), case in zip(runs, cases)]
     rows = []
-    for spacing, sigma in runs:
-        case = load_case(CONFIG, overrides=overrides_for(spacing, sigma, a.set))
-        run_dir = out / f"sigma={sigma:g}" / f"dx={spacing:g}"
-        record = run_dir / "run.json"
-        if a.reuse and record.exists():
-            row = json.loads(record.read_text())
-        else:
-            run = timed_run(case, run_dir)  # a stopped run is a result: analyse what it wrote
-            sim = run.sim
-            status = run.status.split(";")[0]
-            row = {"spacing": spacing, "sigma": sigma, "n_particles": sim.state.n, "steps": sim.state.step,
-                   "wall_s": run.wall_s, "status": status, "t_reached": sim.state.t, "run": str(sim.run_path)}
-            record.write_text(json.dumps(row))
+    for (spacing, sigma), case, found in zip(runs, cases, run_tasks(tasks, a)):
+        record = run_record(found)  # a stopped run is a result: analyse what it wrote
+        row = {"spacing": spacing, "sigma": sigma, **record,
+               "status": "ok" if found["status"] == "ok" else found["message"].split(";")[0],
+               "t_reached": found.get("metrics", {}).get("t_end", math.nan)}
         drop = case.droplets[0]
         d_over_u = 2.0 * drop.radius / math.hypot(*drop.velocity)
         row.update(analyse(row["run"], case, window=(0.1 * d_over_u, 0.9 * d_over_u)))

@@ -20,6 +20,34 @@ def parser(doc, json_name=None, case=None, **numbers):
     return ap
 
 
+def runner_options(ap):
+    """--workers and --scheduler: the runs of a benchmark on a Dask cluster (sphnb.sweep_runner)
+    instead of one after another in this process (the default, for wall times of a quiet machine)."""
+    ap.add_argument("--workers", type=int, default=0,
+                    help="run on an embedded Dask cluster of this many worker processes (0: one after another here)")
+    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on the Dask cluster at ADDRESS")
+    return ap
+
+
+def run_tasks(tasks, args):
+    """The rows of sphnb.sweep_runner's tasks, run as --workers and --scheduler say (on local
+    workers, each run gets its share of the cores)."""
+    from sphnb.sweep_runner import local_threads, run_tasks as run
+
+    if args.workers:
+        for task in tasks:
+            task["threads"] = local_threads(args.workers)
+    return run(tasks, workers=args.workers, scheduler=args.scheduler, echo=print)
+
+
+def run_record(row):
+    """A benchmark's fields of a runner row: particles, steps, wall time, status (ok, or failed:
+    why it stopped) and the run file. A stopped run is a result."""
+    m = row.get("metrics", {})
+    return {"n_particles": m.get("particles"), "steps": m.get("steps"), "wall_s": row.get("wall_time", float("nan")),
+            "status": "ok" if row["status"] == "ok" else f"failed: {row['message']}", "run": row.get("run_path", "")}
+
+
 def print_table(header, lines):
     """A markdown table: the header's cells, then one list of cells per line."""
     print("| " + " | ".join(header) + " |")

@@ -30,7 +30,7 @@ sys.path.insert(0, str(ROOT))
 from sphnb import references as ref  # noqa: E402
 from sphnb.case import load_case  # noqa: E402
 from sphnb.output import list_frames, read_frame  # noqa: E402
-from sphnb.solver import timed_run  # noqa: E402
+from sphnb.sweep_runner import make_task, run_tasks  # noqa: E402
 from sphnb.validation import dam_break_metrics, front_difference  # noqa: E402
 
 CASES = (("2-D column", "validation/dam_break.toml"), ("3-D slab, periodic across", "validation/dam_break_slab3d.toml"),
@@ -41,11 +41,13 @@ def case_at(config, spacing):
     return load_case(ROOT / "configs" / config, overrides=[f"lattice.spacing={spacing}"])
 
 
-def run_case(case, out):
-    run = timed_run(case, out, warm_up=False)
-    if not run.ok:
-        raise SystemExit(f"{case.name}: {run.status}")
-    return run.sim.run_path, run.wall_s, run.sim.state.n, run.sim.state.step
+def run_case(config, spacing, case, out):
+    """Run a case through sphnb's runner: (run file, wall time, particles, steps)."""
+    row, = run_tasks([make_task(ROOT / "configs" / config, [f"lattice.spacing={spacing}"], out,
+                                metrics=("steps", "particles"), case=case, warm_up=False)], echo=None)
+    if row["status"] != "ok":
+        raise SystemExit(f"{case.name}: {row['message']}")
+    return Path(row["run_path"]), row["wall_time"], row["metrics"]["particles"], row["metrics"]["steps"]
 
 
 def main():
@@ -68,7 +70,7 @@ def main():
             frames = list_frames(path)
             wall, n, steps = math.nan, len(read_frame(path, 0)["x"]), frames[-1][2]
         else:
-            path, wall, n, steps = run_case(case, Path(a.out) / Path(config).stem)
+            path, wall, n, steps = run_case(config, a.spacing, case, Path(a.out) / Path(config).stem)
         m = dam_break_metrics(path, case)
         rows.append({"case": label, "config": config, "run": str(path), "particles": n, "steps": steps,
                      "wall_s": wall, **m})

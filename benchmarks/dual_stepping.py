@@ -14,6 +14,7 @@ largest area drift, with the change of crater and jet against single stepping. I
 table and writes JSON (benchmarks/results/dual_stepping.json by default).
 """
 import json
+import math
 import sys
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from common import parser, print_table, write_json  # noqa: E402
 from splash_convergence import analyse, overrides_for  # noqa: E402
 
 from sphnb.case import load_case  # noqa: E402
-from sphnb.solver import timed_run  # noqa: E402
+from sphnb.sweep_runner import make_task, run_tasks  # noqa: E402
 
 
 def variants(cfls):
@@ -44,15 +45,20 @@ def main():
     rows = {label: {"variant": label, "wall_s": [], "loop_s": []} for label in runs}
     for r in range(a.rounds):
         for label, sets in runs.items():
-            case = load_case(a.case, overrides=overrides_for(a.spacing, list(a.set) + sets))
-            run = timed_run(case, Path(a.out) / label.replace(" ", "_"), warm_up=r == 0)
+            overrides = overrides_for(a.spacing, list(a.set) + sets)
+            case = load_case(a.case, overrides=overrides)
+            # one run at a time, the variants interleaved: the rounds see the same machine
+            found, = run_tasks([make_task(a.case, overrides, Path(a.out) / label.replace(" ", "_"), case=case,
+                                          metrics=("steps", "advective_steps", "loop_time"), warm_up=r == 0)],
+                               echo=None)
+            m = found["metrics"]
             row = rows[label]
-            row["wall_s"].append(run.wall_s)
-            row["loop_s"].append(run.sim.loop_seconds)
-            row.update(steps=run.sim.state.step, advective_steps=run.sim.advective_steps,
-                       status="ok" if run.ok else f"failed: {run.status}")
-            if run.ok and r == 0:
-                row.update({k: v for k, v in analyse(run.sim.run_path, case).items() if not isinstance(v, list)})
+            row["wall_s"].append(found["wall_time"])
+            row["loop_s"].append(m.get("loop_time", math.nan))
+            row.update(steps=m.get("steps"), advective_steps=m.get("advective_steps"),
+                       status="ok" if found["status"] == "ok" else f"failed: {found['message']}")
+            if found["status"] == "ok" and r == 0:
+                row.update({k: v for k, v in analyse(found["run_path"], case).items() if not isinstance(v, list)})
             print(json.dumps({k: v for k, v in row.items()}, default=float), flush=True)
     single = rows["single"]
     lines = []

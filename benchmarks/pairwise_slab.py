@@ -14,7 +14,8 @@ Droplet rows: a free droplet (R = 0.1 m, spacing 0.01 m, sigma = 1 N/m, c0 = 10 
 viscosity, at rest, to 1 s) for each lattice, h and range (the staggered lattice at h = 1.84
 nearest spacings is the paper's splash): the pairs' rest distance R/3 and the smallest gap over the
 frames in nearest-neighbour spacings, and the largest kinetic energy over sigma times the perimeter.
-Prints the tables and writes JSON (one thread per run, --jobs at a time); --droplets-only runs
+Prints the tables and writes JSON (one thread per run, --jobs at a time on a local Dask cluster
+through sphnb's sweep runner); --droplets-only runs
 the droplet rows and keeps the slab rows of the JSON record.
 """
 import json
@@ -38,17 +39,22 @@ FREE_DROPLET = ["physics.surface_tension_model=pairwise", "physics.surface_tensi
                 "droplet.0.velocity_gradient=[[0.0, 0.0], [0.0, 0.0]]"]
 
 
-def slab_row(args):
-    sigma, r_range, spacing, out = args
-    import numba
-
-    numba.set_num_threads(1)
+def slab_task(sigma, r_range, spacing, out):
+    """The validation case flat_slab at one strength, range and spacing: (its resolution, scheme, task)."""
     from sphnb import validation as V
+    from sphnb import validation_runs as R
 
-    vcase = V.CASES["flat_slab"]
     label = f"sigma={sigma:g} R={r_range:g}h dx={spacing:g}"
-    overrides = [f"lattice.spacing={spacing}", f"physics.surface_tension={sigma}"]  # the scheme sets the range
-    record = V.run_one(vcase, (label.replace(" ", "_"), spacing, overrides), f"pairwise, range {r_range:g}h", out)
+    res = (label.replace(" ", "_"), spacing, [f"lattice.spacing={spacing}", f"physics.surface_tension={sigma}"])
+    scheme = f"pairwise, range {r_range:g}h"  # the scheme sets the range
+    return res, scheme, R.validation_task(V.CASES["flat_slab"], res, scheme, out, threads=1)
+
+
+def slab_row(sigma, r_range, spacing, res, scheme, found):
+    from sphnb import validation as V
+    from sphnb import validation_runs as R
+
+    record = R.validation_record(V.CASES["flat_slab"], res, scheme, found)
     m = record["metrics"]
     row = {"sigma": sigma, "range_h": r_range, "dx": spacing, "status": record["status"], "wall_s": record["wall_s"]}
     for key in ("tension", "pair_share", "pressure_share", "tension_start"):
@@ -56,30 +62,33 @@ def slab_row(args):
     return row
 
 
-def droplet_row(args):
-    kind, ratio, r_range, out = args
-    import numba
+def droplet_case(kind, ratio, r_range):
+    from sphnb import validation as V
+
+    overrides = FREE_DROPLET + [f"lattice.kind={kind}", f"smoothing.ratio={ratio}",
+                                f"physics.surface_tension_range={r_range}"]
+    return V.shipped_case("validation/oscillating_droplet.toml"), overrides
+
+
+def droplet_row(kind, ratio, r_range, found):
     import numpy as np
 
-    numba.set_num_threads(1)
     from sphnb import validation as V
     from sphnb.case import load_case
     from sphnb.diagnostics import nearest_distance
-    from sphnb.solver import timed_run
 
-    case = load_case(V.shipped_case("validation/oscillating_droplet.toml"),
-                     overrides=FREE_DROPLET + [f"lattice.kind={kind}", f"smoothing.ratio={ratio}",
-                                               f"physics.surface_tension_range={r_range}"])
-    run = timed_run(case, Path(out) / "droplet" / f"{kind}_h{ratio:g}_R{r_range:g}")
+    path, overrides = droplet_case(kind, ratio, r_range)
+    case = load_case(path, overrides=overrides)
     nearest = case.nearest_spacing
     gaps, kinetic = [], []
-    for t, f in V.frames(run.sim.run_path):
+    for t, f in V.frames(found["run_path"]):
         fluid = f["kind"] == 0
         gaps.append(float(np.min(nearest_distance(f["x"][fluid]))) / nearest)
         kinetic.append(float(f["attrs"]["kinetic_energy"]))
     perimeter = 2.0 * math.pi * case.droplets[0].radius
     return {"lattice": kind, "h_over_spacing": ratio, "range_h": r_range,
-            "rest_over_nearest": r_range * case.h / 3.0 / nearest, "status": run.status,
+            "rest_over_nearest": r_range * case.h / 3.0 / nearest,
+            "status": "ok" if found["status"] == "ok" else found["message"],
             "min_gap_over_nearest": min(gaps),
             "kinetic_max_over_sigma_L": max(kinetic) / (case.physics.surface_tension * perimeter)}
 
@@ -101,16 +110,19 @@ def main():
     ap.add_argument("--plot", default=str(ROOT / "docs/figures/pairwise_slab.png"))
     ap.add_argument("--droplets-only", action="store_true")
     args = ap.parse_args()
-    import multiprocessing
-    from concurrent.futures import ProcessPoolExecutor
+    from sphnb.sweep_runner import make_task, run_tasks
 
-    slab_jobs = [(s, r, 0.01, args.out) for r in RANGES for s in SIGMAS] + [(1.0, 2.0, 0.005, args.out)]
-    with ProcessPoolExecutor(args.jobs, mp_context=multiprocessing.get_context("spawn")) as pool:
-        if args.droplets_only:
-            slabs = json.loads(Path(args.json).read_text())["slab"]
-        else:
-            slabs = list(pool.map(slab_row, slab_jobs))
-        droplets = list(pool.map(droplet_row, [(kind, ratio, r, args.out) for kind, ratio, r in DROPLETS]))
+    slab_jobs = [(s, r, 0.01) for r in RANGES for s in SIGMAS] + [(1.0, 2.0, 0.005)]
+    slab_plan = [] if args.droplets_only else [slab_task(*job, args.out) for job in slab_jobs]
+    droplet_tasks = [make_task(*droplet_case(kind, ratio, r), Path(args.out) / "droplet" / f"{kind}_h{ratio:g}_R{r:g}",
+                               metrics=("steps", "t_end"), threads=1) for kind, ratio, r in DROPLETS]
+    # every run on one thread, --jobs at a time, on sphnb's runner (a local Dask cluster)
+    found = run_tasks([task for _, _, task in slab_plan] + droplet_tasks, workers=args.jobs, echo=print)
+    if args.droplets_only:
+        slabs = json.loads(Path(args.json).read_text())["slab"]
+    else:
+        slabs = [slab_row(*job, res, scheme, row) for job, (res, scheme, _), row in zip(slab_jobs, slab_plan, found)]
+    droplets = [droplet_row(kind, ratio, r, row) for (kind, ratio, r), row in zip(DROPLETS, found[len(slab_plan):])]
     print_table(["R / h", "dx (m)", "nominal sigma (N/m)", "tension at start", "relaxed tension", "pair share",
                  "pressure share", "wall (s)", "status"],
                 [[f"{r['range_h']:g}", f"{r['dx']:g}", f"{r['sigma']:g}", f"{r['tension_start']:.4g}",

@@ -1,7 +1,7 @@
 """The paper's splash (configs/splash.toml) to 3.5 s at three lattice spacings, h scaled with it.
 
     python benchmarks/splash_convergence.py [--spacings 0.028,0.02,0.014] [--out runs/splash_convergence]
-                                            [--set KEY=VALUE ...]
+                                            [--set KEY=VALUE ...] [--workers N | --scheduler ADDRESS]
     python benchmarks/splash_convergence.py --case configs/splash3d.toml --spacings 0.05,0.04 \
                                             --set time.end=0.8
     python benchmarks/splash_convergence.py --case configs/splash3d.toml --runs A.h5,B.h5   # analyse only
@@ -19,6 +19,8 @@ reports, from the `impact` gauge (the free-surface height on the droplet's axis)
 - the smallest distance between two fluid particles over every frame, the largest drift of
   the fluid area, the steps and the wall time.
 It prints a table and writes JSON (and the per-frame curves) to OUT/splash_convergence.json.
+The runs go through sphnb's sweep runner: one after another here, or with --workers on a local
+Dask cluster (several at once: their wall times then share the machine).
 """
 import json
 import math
@@ -30,14 +32,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from common import compare_successive, parser, print_table, write_json  # noqa: E402
+from common import compare_successive, parser, print_table, run_record, run_tasks, runner_options, write_json  # noqa: E402
 
 from sphnb import references as ref  # noqa: E402
 from sphnb.case import load_case  # noqa: E402
 from sphnb.diagnostics import nearest_distance  # noqa: E402
 from sphnb.options import FLUID  # noqa: E402
 from sphnb.output import list_frames, read_frame  # noqa: E402
-from sphnb.solver import timed_run  # noqa: E402
+from sphnb.sweep_runner import make_task  # noqa: E402
 
 
 def overrides_for(spacing, settings, dimension=2):
@@ -110,27 +112,24 @@ def main():
     ap.add_argument("--runs", help="comma-separated run files (one per spacing, in order) to analyse instead of running")
     ap.add_argument("--out", default="runs/splash_convergence")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="a case override for every run")
+    runner_options(ap)
     a = ap.parse_args()
     out = Path(a.out)
     rows = []
     dimension = load_case(a.case).dimension
-    given = a.runs.split(",") if a.runs else []
-    for k, s in enumerate(float(v) for v in a.spacings.split(",")):
-        case = load_case(a.case, overrides=overrides_for(s, a.set, dimension))
-        if given:
-            row = {"spacing": s, "n_particles": len(read_frame(given[k], 0)["x"]), "steps": list_frames(given[k])[-1][2],
-                   "wall_s": math.nan, "status": "ok", "run": given[k]}
-            row.update(analyse(given[k], case))
-            rows.append(row)
-            print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
-            continue
-        run = timed_run(case, out / f"dx={s:g}")  # a failed resolution is a result
-        sim = run.sim
-        status = "ok" if run.ok else f"failed: {run.status}"
-        row = {"spacing": s, "n_particles": sim.state.n, "steps": sim.state.step, "wall_s": run.wall_s,
-               "status": status, "run": str(sim.run_path)}
-        if status == "ok":
-            row.update(analyse(sim.run_path, case))
+    spacings = [float(v) for v in a.spacings.split(",")]
+    cases = [load_case(a.case, overrides=overrides_for(s, a.set, dimension)) for s in spacings]
+    if a.runs:
+        records = [{"n_particles": len(read_frame(path, 0)["x"]), "steps": list_frames(path)[-1][2], "wall_s": math.nan,
+                    "status": "ok", "run": path} for path in a.runs.split(",")]
+    else:  # a failed resolution is a result
+        records = [run_record(row) for row in run_tasks(
+            [make_task(a.case, overrides_for(s, a.set, dimension), out / f"dx={s:g}", metrics=("steps", "particles"),
+                       case=case, label=f"dx={s:g}") for s, case in zip(spacings, cases)], a)]
+    for s, case, record in zip(spacings, cases, records):
+        row = {"spacing": s, **record}
+        if row["status"] == "ok":
+            row.update(analyse(row["run"], case))
         rows.append(row)
         print(json.dumps({k: v for k, v in row.items() if not isinstance(v, list)}), flush=True)
     compare_successive(rows, "crater_rms_to_previous",

@@ -26,8 +26,14 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+sys.path.insert(0, str(ROOT / "benchmarks"))
+
+from common import run_tasks, runner_options  # noqa: E402
+
 from sphnb.case import load_case  # noqa: E402
-from sphnb.validation import CASES, frames, run_one  # noqa: E402
+from sphnb.sweep_runner import make_task  # noqa: E402
+from sphnb.validation import CASES, frames  # noqa: E402
+from sphnb.validation_runs import validation_record, validation_task  # noqa: E402
 
 SCHEME_ORDER = ("riemann-reconstructed", "riemann-limited", "riemann", "classic")
 # (validation case, resolution label, accuracy metric, extra overrides)
@@ -53,55 +59,55 @@ def energy_growth(path, case):
     return float((totals.max() - totals[0]) / scale) if scale else math.nan
 
 
-def cfl_sweep(cfls, schemes, out, settings=(), cases=None):
+def cfl_sweep(cfls, schemes, out, settings=(), cases=None, runner=None):
     """Every (case, scheme, CFL); `settings` are case overrides added to every run (a variant);
     `cases` (name, resolution label) pairs replace CFL_CASES' resolutions (name alone: all of that
-    case's resolutions in CFL_CASES)."""
-    rows = []
+    case's resolutions in CFL_CASES). `runner`: where the runs go (--workers, --scheduler)."""
     chosen = CFL_CASES
     if cases:
         by_name = {c[0]: c for c in CFL_CASES}
         chosen = [(name, label or by_name[name][1], by_name[name][2], by_name[name][3]) for name, label in cases]
+    plan = []
     for name, label, metric, extra in chosen:
         extra = list(extra) + list(settings)
         vcase = CASES[name]
         res = next(r for r in vcase.resolutions if r[0] == label)
-        for scheme in schemes:
-            for cfl in cfls:
-                r = run_one(vcase, (res[0], res[1], list(res[2]) + extra + [f"time.cfl={cfl}"]), scheme,
-                            out / f"{cfl}")
-                ok = r["status"] == "ok"
-                growth = math.nan
-                if ok:
-                    case = load_case(ROOT / "configs" / vcase.config,
-                                     overrides=list(res[2]) + extra + [f"time.cfl={cfl}"] +
-                                     list(vcase.schemes[scheme]))
-                    run_dir = out / f"{cfl}" / vcase.name / scheme / res[0]
-                    path = next(p for p in run_dir.glob("*.h5") if p.name != "checkpoint.h5")
-                    growth = energy_growth(path, case)
-                stable = ok and growth < 0.005
-                rows.append({"case": name, "resolution": label, "scheme": scheme, "cfl": cfl,
-                             "settings": list(settings),
-                             "status": r["status"], "steps": r["steps"], "wall_s": r["wall_s"],
-                             "energy_growth": growth, "stable": stable,
-                             "metric": metric, "value": r["metrics"].get(metric, math.nan)})
-                print(f"{name:10s} {scheme:16s} cfl {cfl:4.2f}  {'stable' if stable else 'UNSTABLE':8s} "
-                      f"steps {r['steps']:6d}  {metric} {rows[-1]['value']:.4g}  energy rise {growth:.2e}  "
-                      f"{r['status'].split(':')[0]}", flush=True)
+        plan += [(vcase, (res[0], res[1], list(res[2]) + extra + [f"time.cfl={cfl}"]), scheme, cfl, metric)
+                 for scheme in schemes for cfl in cfls]
+    found = run_tasks([validation_task(vcase, res, scheme, out / f"{cfl}") for vcase, res, scheme, cfl, _ in plan],
+                      runner)
+    rows = []
+    for (vcase, res, scheme, cfl, metric), row in zip(plan, found):
+        r = validation_record(vcase, res, scheme, row)
+        ok = r["status"] == "ok"
+        growth = math.nan
+        if ok:
+            case = load_case(ROOT / "configs" / vcase.config, overrides=list(res[2]) + list(vcase.schemes[scheme]))
+            growth = energy_growth(row["run_path"], case)
+        stable = ok and growth < 0.005
+        rows.append({"case": vcase.name, "resolution": res[0], "scheme": scheme, "cfl": cfl,
+                     "settings": list(settings),
+                     "status": r["status"], "steps": r["steps"], "wall_s": r["wall_s"],
+                     "energy_growth": growth, "stable": stable,
+                     "metric": metric, "value": r["metrics"].get(metric, math.nan)})
+        print(f"{vcase.name:10s} {scheme:16s} cfl {cfl:4.2f}  {'stable' if stable else 'UNSTABLE':8s} "
+              f"steps {r['steps']:6d}  {metric} {rows[-1]['value']:.4g}  energy rise {growth:.2e}  "
+              f"{r['status'].split(':')[0]}", flush=True)
     return rows
 
 
-def run_case(config, overrides, out):
-    """Run a case through the solver; returns (status line, case, run path, wall time, steps)."""
-    from sphnb.solver import timed_run
+def run_cases(specs, runner):
+    """Run (config, overrides, directory) cases through the sweep runner (no warm-up run: these
+    runs are not timed against each other); per case (status line, case, run path, wall time, steps)."""
+    cases = [load_case(ROOT / "configs" / config, overrides=overrides) for config, overrides, _ in specs]
+    found = run_tasks([make_task(ROOT / "configs" / config, overrides, directory, metrics=("steps",), case=case,
+                                 warm_up=False, label=Path(directory).name)
+                       for (config, overrides, directory), case in zip(specs, cases)], runner)
+    return [("ok" if row["status"] == "ok" else f"stopped: {row['message']}", case, row["run_path"],
+             row.get("wall_time", math.nan), row.get("metrics", {}).get("steps", 0)) for case, row in zip(cases, found)]
 
-    case = load_case(ROOT / "configs" / config, overrides=overrides)
-    run = timed_run(case, out, warm_up=False)
-    status = "ok" if run.ok else f"stopped: {run.status}"
-    return status, case, run.sim.run_path, run.wall_s, run.sim.state.step
 
-
-def long_runs(out):
+def long_runs(out, runner=None):
     rows = []
     specs = [
         ("hydrostatic tank, dx = 0.02 m, 20 s", "validation/hydrostatic.toml",
@@ -110,8 +116,9 @@ def long_runs(out):
          ["lattice.spacing=0.04", "smoothing.ratio=1.84", "time.end=10", "output.times=[]", "output.interval=0.25"],
          1.0 + math.pi * 0.16 ** 2 / 2.0),
     ]
-    for label, config, overrides, level in specs:
-        status, case, path, wall, steps = run_case(config, overrides, out / label.split(",")[0].replace(" ", "_"))
+    found = run_cases([(config, overrides, out / label.split(",")[0].replace(" ", "_"))
+                       for label, config, overrides, _ in specs], runner)
+    for (label, _, _, level), (status, case, path, wall, steps) in zip(specs, found):
         h = health_over_frames(path, case, level)
         rows.append({"run": label, "status": status, "wall_s": wall, "steps": steps, **h})
         print(f"{label}: {status.split(':')[0]}, {wall:.0f} s wall; " +
@@ -175,11 +182,12 @@ IMPACTS = [
 ]
 
 
-def impacts(out):
+def impacts(out, runner=None):
     rows = []
     base = ["lattice.spacing=0.04", "smoothing.ratio=1.84", "time.end=1.0", "output.times=[]", "output.interval=0.05"]
-    for label, overrides in IMPACTS:
-        status, case, path, wall, steps = run_case("splash.toml", base + overrides, out / label.replace(" ", "_"))
+    found = run_cases([("splash.toml", base + overrides, out / label.replace(" ", "_")) for label, overrides in IMPACTS],
+                      runner)
+    for (label, _), (status, case, path, wall, steps) in zip(IMPACTS, found):
         h = health_over_frames(path, case)
         rows.append({"run": label, "status": status, "wall_s": wall, "steps": steps, **h})
         print(f"{label}: {status[:160]}; {wall:.1f} s wall, {steps} steps; " +
@@ -202,31 +210,30 @@ STILL_VARIANTS = [
 STILL_TIMES = (0.1, 0.2, 0.5, 1.0)
 
 
-def still(out, spacings=(0.02, 0.01)):
+def still(out, spacings=(0.02, 0.01), runner=None):
     """configs/validation/pressurised_box.toml for every variant and spacing: the rms speed at
     STILL_TIMES and the change of the total energy (dissipated, or lost by the stored
     energy) against the kinetic energy released."""
     rows = []
-    for dx in spacings:
-        for label, overrides in STILL_VARIANTS:
-            tag = f"{label.split(' ')[0]}_{len(rows)}"
-            status, case, path, wall, steps = run_case("validation/pressurised_box.toml",
-                                                        [f"lattice.spacing={dx}"] + overrides, out / tag)
-            speeds, first, last = {}, None, None
-            for t, f in frames(path):
-                first = first or f["attrs"]
-                last = f["attrs"]
-                for ts in STILL_TIMES:
-                    if abs(t - ts) < 1e-9:
-                        v = f["v"][f["kind"] == 0]
-                        speeds[ts] = float(np.sqrt(np.mean(np.sum(v ** 2, 1))))
-            kinetic = float(last["kinetic_energy"])
-            released = float(first["elastic_energy"]) - float(last["elastic_energy"])
-            rows.append({"variant": label, "dx": dx, "status": status, "steps": steps, "wall_s": wall,
-                         "rms_speed": {str(k): v for k, v in speeds.items()},
-                         "kinetic_end": kinetic, "elastic_released": released})
-            print(f"dx {dx:5.3f} {label:34s} " + " ".join(f"{speeds.get(ts, math.nan):.1e}" for ts in STILL_TIMES)
-                  + f"  K {kinetic:.3g}  stored energy released {released:.3g} J/m  {status[:60]}", flush=True)
+    plan = [(dx, label, overrides) for dx in spacings for label, overrides in STILL_VARIANTS]
+    found = run_cases([("validation/pressurised_box.toml", [f"lattice.spacing={dx}"] + overrides,
+                        out / f"{label.split(' ')[0]}_{k}") for k, (dx, label, overrides) in enumerate(plan)], runner)
+    for (dx, label, _), (status, case, path, wall, steps) in zip(plan, found):
+        speeds, first, last = {}, None, None
+        for t, f in frames(path):
+            first = first or f["attrs"]
+            last = f["attrs"]
+            for ts in STILL_TIMES:
+                if abs(t - ts) < 1e-9:
+                    v = f["v"][f["kind"] == 0]
+                    speeds[ts] = float(np.sqrt(np.mean(np.sum(v ** 2, 1))))
+        kinetic = float(last["kinetic_energy"])
+        released = float(first["elastic_energy"]) - float(last["elastic_energy"])
+        rows.append({"variant": label, "dx": dx, "status": status, "steps": steps, "wall_s": wall,
+                     "rms_speed": {str(k): v for k, v in speeds.items()},
+                     "kinetic_end": kinetic, "elastic_released": released})
+        print(f"dx {dx:5.3f} {label:34s} " + " ".join(f"{speeds.get(ts, math.nan):.1e}" for ts in STILL_TIMES)
+              + f"  K {kinetic:.3g}  stored energy released {released:.3g} J/m  {status[:60]}", flush=True)
     return rows
 
 
@@ -247,11 +254,12 @@ def main():
                     help="cfl: NAME[:LABEL],... of dam_break and splash at a resolution of their validation "
                          "case, e.g. splash:dx=0.02 (default: dam_break:dx=0.0125,splash:dx=0.04)")
     ap.add_argument("--json", default=None, help="default benchmarks/results/stability_<what>.json")
+    runner_options(ap)
     a = ap.parse_args()
     a.json = a.json or str(ROOT / f"benchmarks/results/stability_{a.what}.json")
     if a.what in ("long", "impacts"):
         with tempfile.TemporaryDirectory() as tmp:
-            rows = (long_runs if a.what == "long" else impacts)(Path(tmp))
+            rows = (long_runs if a.what == "long" else impacts)(Path(tmp), a)
         print()
         keys = ["status", "wall_s", "area_drift_max", "min_gap_over_dx", "max_particles_outside", "frames_finite"]
         if a.what == "long":
@@ -269,7 +277,7 @@ def main():
         return
     if a.what == "still":
         with tempfile.TemporaryDirectory() as tmp:
-            rows = still(Path(tmp))
+            rows = still(Path(tmp), runner=a)
         print()
         print("| dx (m) | variant | " + " | ".join(f"rms speed t = {t:g} s (m/s)" for t in STILL_TIMES) +
               " | kinetic energy at 1 s (J/m) | stored energy released (J/m) |")
@@ -283,7 +291,7 @@ def main():
     cfls = [float(c) for c in a.cfl.split(",")]
     with tempfile.TemporaryDirectory() as tmp:
         cases = [tuple((c.split(":", 1) + [None])[:2]) for c in a.cases.split(",")] if a.cases else None
-        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp), a.set, cases)
+        rows = cfl_sweep(cfls, a.schemes.split(","), Path(tmp), a.set, cases, a)
     print()
     if a.set:
         print("settings: " + ", ".join(a.set))

@@ -394,16 +394,22 @@ def info(file):
 @click.option("--out", type=click.Path(file_okay=False), default="runs/validation", show_default=True,
               help="Where the runs, validation.json, validation.md and the plots go.")
 @click.option("--quick", is_flag=True, help="Coarsest resolution only (minutes, not tens of minutes).")
-@click.option("--threads", type=int, help="Number of numba threads.")
-def validate(cases, out, quick, threads):
+@click.option("--threads", type=int, help="Number of numba threads (per run).")
+@click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Run on an embedded Dask cluster of this many worker processes (0: one run after another here).")
+@click.option("--scheduler", metavar="ADDRESS", help="Run on the Dask cluster whose scheduler is at ADDRESS.")
+def validate(cases, out, quick, threads, workers, scheduler):
     """Run validation CASES (default: all) at several resolutions and schemes.
 
-    Writes error-against-wall-time tables (Markdown, JSON) and log-log plots.
+    Writes error-against-wall-time tables (Markdown, JSON) and log-log plots. The runs go through
+    the sweep runner: with --workers or --scheduler, several at once (their wall times then share
+    the machine).
     Cases: hydrostatic, dam_break, taylor_green, laplace, flat_slab, oscillating_droplet, sessile_drop,
     elliptical_drop, splash; in 3-D: hydrostatic_3d, dam_break_slab_3d, dam_break_column_3d, laplace_3d,
     oscillating_droplet_3d.
     """
-    from .validation import CASES, validate as run_validation
+    from .validation import CASES
+    from .validation_runs import validate as run_validation
 
     _set_threads(threads)
     names = list(cases) or list(CASES)
@@ -413,7 +419,10 @@ def validate(cases, out, quick, threads):
     from .case import CaseError
 
     try:
-        run_validation(names, out, level="quick" if quick else "full", log=click.echo)
+        run_validation(names, out, level="quick" if quick else "full", log=click.echo, workers=workers,
+                       scheduler=scheduler, threads=threads)
+    except KeyboardInterrupt:
+        _exit_with(f"validation interrupted: the finished runs are in {Path(out) / 'runs'}", EXIT_INTERRUPTED)
     except CaseError as err:
         _exit_with(str(err), EXIT_BAD_INPUT)
     except OSError as err:  # a shipped case missing from a broken install, an unwritable --out, ...

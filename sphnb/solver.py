@@ -332,35 +332,3 @@ class Simulation:
 
     def _interrupt(self, name):
         self.interrupted = name
-
-
-@dataclass
-class TimedRun:
-    """What `timed_run` gives: the simulation, the run's own wall time, and "ok" or why it stopped."""
-
-    sim: "Simulation"
-    wall_s: float
-    status: str
-
-    @property
-    def ok(self):
-        return self.status == "ok"
-
-
-def timed_run(case, out_dir, warm_up=True):
-    """Run a case to its end in `out_dir` (overwriting), as the validation driver and the
-    benchmarks do: with `warm_up`, a run of no length first compiles (or loads) the case's code
-    in `out_dir`/warm-up, so the wall time is the run's alone. A run that stops (a health check,
-    the energy monitor, a file error) is a result, not a crash: its status says why."""
-    out_dir = Path(out_dir)
-    if warm_up:
-        Simulation.from_case(case, out_dir=out_dir / "warm-up").run(t_end=1e-9 * case.time.end, overwrite=True)
-    sim = Simulation.from_case(case, out_dir=out_dir)
-    t0 = time.perf_counter()
-    try:
-        sim.run(overwrite=True)
-        status = "ok"
-    except (SimulationError, ConfigurationError, OSError) as err:
-        status = f"stopped at t = {sim.state.t:.6g} s: {err}"
-    return TimedRun(sim, time.perf_counter() - t0, status)
-

@@ -23,7 +23,7 @@ product, or zipped), repeats, and the metrics to collect:
     values = [["riemann-reconstructed", 0.02], ["classic", 0.1]]
 
 Metrics (`METRIC_HELP`): the run's own numbers (steps, advective_steps, wall_time, loop_time,
-particles, t_end), a frame attribute's final, largest, smallest value or largest relative
+particles, fluid_particles, t_end), a frame attribute's final, largest, smallest value or largest relative
 drift from the first frame (`final:total_energy`, `max:kinetic_energy`, `drift:mass`), the
 crater below the fluid's first surface level under a gauge (`max:crater_depth` from the
 `impact` gauge, or `max:crater_depth.NAME`), and a validation case's metrics
@@ -53,6 +53,7 @@ RUN_METRICS = {
     "wall_time": "wall time of the run (s)",
     "loop_time": "wall time inside the compiled time loop (s)",
     "particles": "particles in the run",
+    "fluid_particles": "fluid particles at the start",
     "t_end": "simulated time reached (s)",
 }
 REDUCTIONS = ("final", "max", "min", "drift")

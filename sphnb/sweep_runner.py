@@ -1,20 +1,25 @@
-"""Running a sweep (sphnb.sweep) on a dask.distributed cluster, and its table and plots.
+"""The one runner of sphnb's studies: a sweep's variants, the validation cases and the
+convergence benchmarks all run as tasks of `run_variant`, one after another in this process
+or on a dask.distributed cluster (`run_tasks`), and a sweep's table and plots.
 
-Each variant runs as one Dask task (`run_variant`) in its own directory, on a worker that
-runs one task at a time with the sweep's numba thread count. A task
+Each task runs one case in its own directory; on a cluster, a worker runs one task at a time
+with the task's numba thread count. A task
 
-- returns the stored result at once when the directory's `result.json` has the variant's key
-  (the digest of its resolved case and sphnb's version);
+- returns the stored result at once when the directory's `result.json` has the task's key
+  (the digest of its resolved case and sphnb's version), unless it is `fresh`;
 - resumes from the directory's checkpoint when `variant.json` says the checkpoint is this
-  variant's (an interrupted sweep, or a worker lost mid-run that Dask retries on another):
+  task's (an interrupted sweep, or a worker lost mid-run that Dask retries on another):
   a resumed run is bit-identical to an uninterrupted one;
+- compiles the case's code first where numba's cache lacks it, and warms it up, so that its
+  wall time is the run's alone;
 - records a run that stops (a health check, the energy monitor, a bad case) with its message,
-  and the sweep goes on.
+  and the study goes on.
 
-`run_sweep` starts an embedded local cluster (workers x threads per run within the cores)
-unless given a scheduler address, shows progress (done, running, failed, an ETA and the
-dashboard's address), and writes the table (`results.csv`, `results.json`) and the plots
-(`plots/`) into the sweep's directory, also after Ctrl-C, with every finished result.
+`run_sweep` runs a sweep file's variants on an embedded local cluster (workers x threads per
+run within the cores) unless given a scheduler address, shows progress (done, running,
+failed, an ETA and the dashboard's address), and writes the table (`results.csv`,
+`results.json`) and the plots (`plots/`) into the sweep's directory, also after Ctrl-C,
+with every finished result.
 """
 from __future__ import annotations
 
@@ -31,17 +36,22 @@ from pathlib import Path
 import numpy as np
 
 from . import __version__
-from .sweep import RUN_METRICS, variants
+from .sweep import RUN_METRICS, case_digest, variants
 
 RESULT = "result.json"
 VARIANT = "variant.json"
 RETRIES = 2  # a task that raises runs again this many times (a lost worker's task is rescheduled by Dask itself)
 
 
+def _json_value(value):
+    """numpy arrays and scalars in JSON: lists and floats."""
+    return value.tolist() if hasattr(value, "tolist") else float(value)
+
+
 def _write_json(path, content):
     """Write JSON through a temporary file and a rename: a reader sees the old file or the new."""
     tmp = path.with_suffix(".tmp")
-    tmp.write_text(json.dumps(content, indent=1, default=float))
+    tmp.write_text(json.dumps(content, indent=1, default=_json_value))
     os.replace(tmp, path)
 
 
@@ -55,11 +65,29 @@ def read_result(directory, digest):
 
 
 def task_of(sweep, variant):
-    """What a worker needs to run one variant (plain data)."""
+    """What a worker needs to run one variant of a sweep (plain data)."""
     return {"case_path": str(sweep.case_path), "overrides": list(variant.overrides), "directory": str(variant.directory),
             "digest": variant.digest, "threads": sweep.threads, "metrics": list(sweep.metrics),
             "index": variant.index, "repeat": variant.repeat, "settings": [list(s) for s in variant.settings],
-            "label": variant.label}
+            "label": variant.label, "fresh": False, "warm_up": True}
+
+
+def make_task(case_path, overrides, directory, metrics=("steps", "wall_time"), threads=None, label="", index=0,
+              fresh=True, warm_up=True, case=None):
+    """A task outside a sweep file: `case_path` under `overrides`, run in `directory` with
+    `threads` numba threads (default: this process's). `fresh` runs it even where a result with
+    its key is stored (a benchmark measures again) and starts it over rather than resume;
+    `warm_up` (a run of no length first) keeps code loading out of its wall time. `case`: the
+    resolved case, if the caller has it (its digest is the task's key)."""
+    import numba
+
+    from .case import load_case
+
+    case = case if case is not None else load_case(case_path, overrides=list(overrides))
+    return {"case_path": str(case_path), "overrides": list(overrides), "directory": str(directory),
+            "digest": case_digest(case), "threads": int(threads or numba.get_num_threads()), "metrics": list(metrics), "index": index,
+            "repeat": 0, "settings": [], "label": label or str(directory), "fresh": bool(fresh),
+            "warm_up": bool(warm_up)}
 
 
 def run_variant(task):
@@ -73,12 +101,13 @@ def run_variant(task):
     from .solver import Simulation
 
     out = Path(task["directory"])
-    done = read_result(out, task["digest"])
+    fresh = task.get("fresh", False)
+    done = None if fresh else read_result(out, task["digest"])
     if done is not None:
         return {**done, "skipped": True}
     numba.set_num_threads(max(1, min(task["threads"], numba.config.NUMBA_NUM_THREADS)))
     out.mkdir(parents=True, exist_ok=True)
-    mine = _checkpoint_is_mine(out, task["digest"])
+    mine = not fresh and _checkpoint_is_mine(out, task["digest"])
     _write_json(out / VARIANT, {"digest": task["digest"], "version": __version__, "overrides": task["overrides"]})
     row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
     row.update(version=__version__, status="ok", message="", resumed=False, skipped=False)
@@ -87,7 +116,9 @@ def run_variant(task):
     try:
         case = load_case(task["case_path"], overrides=task["overrides"])
         _compile_first(task, case, out)
-        t0 = time.perf_counter()  # the run's own wall time, its compilation apart
+        if task.get("warm_up", True):
+            _warm_up(case, out)
+        t0 = time.perf_counter()  # the run's own wall time, its compilation and code loading apart
         checkpoint = out / "checkpoint.h5"
         if mine and checkpoint.is_file():
             sim = Simulation.from_checkpoint(checkpoint)
@@ -97,11 +128,29 @@ def run_variant(task):
             sim = Simulation.from_case(case, out_dir=out)
             sim.run(overwrite=True)
     except (SimulationError, ConfigurationError, CaseError, CheckpointError, OutputError, OSError, ValueError) as err:
-        row.update(status="failed", message=" ".join(str(err).split()))
+        where = f"stopped at t = {sim.state.t:.6g} s: " if sim is not None else ""
+        row.update(status="failed", message=where + " ".join(str(err).split()))
     row["wall_time"] = time.perf_counter() - t0
+    row["run_path"] = str(sim.run_path) if sim is not None else ""
     row["metrics"] = measure(task["metrics"], sim, row) if sim is not None else {}
     _write_json(out / RESULT, row)
     return row
+
+
+def _warm_up(case, out):
+    """A run of no length in out/warm-up: the process loads the case's compiled code (and builds
+    a scene) before the timed run. A case that cannot take its first step fails again in the run."""
+    import shutil
+
+    from .solver import Simulation
+
+    scratch = out / "warm-up"
+    try:
+        Simulation.from_case(case, out_dir=scratch).run(t_end=1e-9 * case.time.end, overwrite=True)
+    except Exception:  # noqa: BLE001 - the run itself reports what is wrong with the case
+        pass
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
 
 
 #: a run of no length of a case (path, overrides as JSON, scratch directory): compiles its feature set into numba's cache
@@ -149,14 +198,20 @@ def measure(metrics, sim, row):
 
     values = {}
     series = None
+    cached = {}  # validation case -> its metrics, computed once
     for name in metrics:
         if name in RUN_METRICS:
             values[name] = _run_metric(name, sim, row)
             continue
         head, _, rest = name.partition(":")
+        if head == "validation" and "." not in rest:
+            # every metric of a validation case, for a run that finished (sphnb.validation's records)
+            if row["status"] == "ok":
+                values.update({f"{name}.{k}": v for k, v in _validation_metrics(rest, sim, cached).items()})
+            continue
         try:
             if head == "validation":
-                values[name] = _validation_metric(rest, sim)
+                values[name] = _validation_metric(rest, sim, cached)
                 continue
             if series is None:
                 series = time_series(sim.run_path)
@@ -168,7 +223,8 @@ def measure(metrics, sim, row):
 
 def _run_metric(name, sim, row):
     return {"steps": sim.state.step, "advective_steps": sim.advective_steps, "wall_time": row["wall_time"],
-            "loop_time": sim.loop_seconds, "particles": sim.state.n, "t_end": sim.state.t}[name]
+            "loop_time": sim.loop_seconds, "particles": sim.state.n, "fluid_particles": sim.scene.n_fluid,
+            "t_end": sim.state.t}[name]
 
 
 def _attribute(name, series, case):
@@ -192,11 +248,17 @@ def _reduce(how, values):
     return float(np.nanmax(np.abs(values / values[0] - 1.0)))  # drift
 
 
-def _validation_metric(text, sim):
+def _validation_metric(text, sim, cached):
+    case_name, metric = text.split(".", 1)
+    return float(_validation_metrics(case_name, sim, cached)[metric])
+
+
+def _validation_metrics(case_name, sim, cached):
     from .validation import CASES
 
-    case_name, metric = text.split(".", 1)
-    return float(CASES[case_name].metric(sim.run_path, sim.case)[metric])
+    if case_name not in cached:
+        cached[case_name] = CASES[case_name].metric(sim.run_path, sim.case)
+    return cached[case_name]
 
 
 # ------------------------------------------------------------------ the cluster
@@ -207,50 +269,102 @@ def local_workers(threads):
     return max(1, (os.cpu_count() or 1) // max(1, threads))
 
 
+def local_threads(workers):
+    """numba threads per run on `workers` local workers: the cores shared out, at least one."""
+    return max(1, (os.cpu_count() or 1) // max(1, workers))
+
+
 def run_sweep(sweep, scheduler=None, workers=None, echo=print):
     """Run every variant of the sweep not yet finished; returns the rows of every variant (the
     table, also written to the sweep's directory). KeyboardInterrupt stops it after writing the
     table of what finished."""
+    runs = variants(sweep)
+    sweep.directory.mkdir(parents=True, exist_ok=True)
+    rows = [read_result(v.directory, v.digest) for v in runs]
+    todo = [k for k, row in enumerate(rows) if row is None]
+    echo(f"sweep {sweep.name}: {len(runs)} runs, {len(runs) - len(todo)} already done, {len(todo)} to run")
+    found = [None] * len(todo)
+    try:
+        if todo:
+            run_tasks([task_of(sweep, runs[k]) for k in todo], workers=workers or local_workers(sweep.threads),
+                      scheduler=scheduler, echo=echo, rows=found, key_prefix=f"sphnb-{sweep.name}")
+    finally:
+        for k, row in zip(todo, found):
+            rows[k] = row
+        write_table(sweep, runs, {v.directory.name: row for v, row in zip(runs, rows)})
+    return rows
+
+
+def run_tasks(tasks, workers=0, scheduler=None, echo=print, on_row=None, rows=None, key_prefix="sphnb"):
+    """Run tasks (`make_task`, `task_of`) and return their result rows, in the tasks' order.
+
+    workers = 0 without a scheduler: one after another in this process (the validation driver's
+    and the benchmarks' default: each run has the machine to itself). Otherwise on a Dask cluster:
+    an embedded local one of `workers` worker processes, one task at a time each, or the one at
+    `scheduler`. `echo` gets a progress line per finished task (None: quiet), `on_row(k, row)`
+    each row as it comes. `rows` (a list as long as `tasks`) is filled in place, so a caller
+    keeps what finished when KeyboardInterrupt stops the run; a task whose result reached its
+    directory but not this process is read back from there."""
+    rows = [None] * len(tasks) if rows is None else rows
+    try:
+        if not workers and not scheduler:
+            progress = _Progress(len(tasks), 1, echo)
+            for k, task in enumerate(tasks):
+                rows[k] = run_variant(task)
+                progress.finished(rows[k], task["label"])
+                if on_row:
+                    on_row(k, rows[k])
+        else:
+            _run_on_cluster(tasks, workers, scheduler, echo, on_row, rows, key_prefix)
+    finally:
+        for k, task in enumerate(tasks):
+            rows[k] = rows[k] or read_result(task["directory"], task["digest"])
+    return rows
+
+
+def _run_on_cluster(tasks, workers, scheduler, echo, on_row, rows, key_prefix):
     import logging
 
     from dask.distributed import Client, LocalCluster, as_completed
 
     logging.getLogger("distributed").setLevel(logging.ERROR)  # the nannies' notes on closing workers
-    runs = variants(sweep)
-    sweep.directory.mkdir(parents=True, exist_ok=True)
-    rows = {v.directory.name: read_result(v.directory, v.digest) for v in runs}
-    todo = [v for v in runs if rows[v.directory.name] is None]
-    echo(f"sweep {sweep.name}: {len(runs)} runs, {len(runs) - len(todo)} already done, {len(todo)} to run")
-    if todo:
-        cluster = None
-        if scheduler:
-            client = Client(scheduler)
-        else:
-            # each worker process starts numba with the sweep's thread count (its pool is made at import),
-            # and ignores Ctrl-C, which this process handles: it closes the cluster after writing the table
-            with _workers_ignore_interrupts():
-                cluster = LocalCluster(n_workers=workers or local_workers(sweep.threads), threads_per_worker=1,
-                                       processes=True, dashboard_address=":0",
-                                       env={"NUMBA_NUM_THREADS": str(sweep.threads)})
-            client = Client(cluster)
-        try:
-            echo(f"dask dashboard: {client.dashboard_link}")
-            futures = {client.submit(run_variant, task_of(sweep, v), key=f"sphnb-{sweep.name}-{v.directory.name}-{v.digest}",
-                                     retries=RETRIES, pure=False): v for v in todo}
-            _follow(futures, rows, len(client.scheduler_info()["workers"]), echo, as_completed)
-        except KeyboardInterrupt:
-            echo("interrupted: the finished runs are kept; run the sweep again to go on")
-            raise
-        finally:
-            client.close()
-            if cluster is not None:
-                cluster.close()
-            for v in runs:  # runs that finished before their completion reached this process
-                rows[v.directory.name] = rows[v.directory.name] or read_result(v.directory, v.digest)
-            write_table(sweep, runs, rows)
+    threads = max(task["threads"] for task in tasks)
+    cluster = None
+    if scheduler:
+        client = Client(scheduler)
     else:
-        write_table(sweep, runs, rows)
-    return [rows[v.directory.name] for v in runs]
+        # each worker process starts numba with the tasks' thread count (its pool is made at import),
+        # and ignores Ctrl-C, which this process handles: it closes the cluster after the caller's table
+        with _workers_ignore_interrupts():
+            cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0",
+                                   env={"NUMBA_NUM_THREADS": str(threads)})
+        client = Client(cluster)
+    try:
+        if echo:
+            echo(f"dask dashboard: {client.dashboard_link}")
+        futures = {client.submit(run_variant, task, key=f"{key_prefix}-{Path(task['directory']).name}-{task['digest']}-{k}",
+                                 retries=RETRIES, pure=False): k for k, task in enumerate(tasks)}
+        progress = _Progress(len(tasks), len(client.scheduler_info()["workers"]), echo)
+        for future in as_completed(futures):
+            k = futures[future]
+            try:
+                row = future.result()
+            except Exception as err:  # the task itself failed (not the run: that is a result), e.g. a worker lost too often
+                task = tasks[k]
+                row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
+                row.update(status="failed", message=" ".join(f"{type(err).__name__}: {err}".split()), metrics={})
+            rows[k] = row
+            progress.finished(row, tasks[k]["label"])
+            if on_row:
+                on_row(k, row)
+    except KeyboardInterrupt:
+        if echo:
+            echo("interrupted: the finished runs are kept; run again to go on")
+        raise
+    finally:
+        client.close()
+        if cluster is not None:
+            cluster.close()
 
 
 @contextlib.contextmanager
@@ -270,26 +384,24 @@ def _workers_ignore_interrupts():
         signal.signal(signal.SIGINT, previous)
 
 
-def _follow(futures, rows, n_workers, echo, as_completed):
-    start = time.perf_counter()
-    done = failed = 0
-    total = len(futures)
-    for future in as_completed(futures):
-        v = futures[future]
-        try:
-            row = future.result()
-        except Exception as err:  # the task itself failed (not the run: that is a result), e.g. a worker lost too often
-            row = {"index": v.index, "repeat": v.repeat, "settings": [list(s) for s in v.settings], "label": v.label,
-                   "digest": v.digest, "directory": str(v.directory), "status": "failed",
-                   "message": " ".join(f"{type(err).__name__}: {err}".split()), "metrics": {}}
-        rows[v.directory.name] = row
-        done += 1
-        failed += row.get("status") != "ok"
-        elapsed = time.perf_counter() - start
-        left = total - done
-        eta = elapsed / done * left if done else math.nan
-        echo(f"[{done}/{total}] {row['status']:6s} {v.label}  ({min(left, n_workers)} running, {failed} failed, "
-             f"ETA {eta:.0f} s)")
+class _Progress:
+    """A line per finished task: done of all, running, failed, and an ETA from the mean so far."""
+
+    def __init__(self, total, slots, echo):
+        self.total, self.slots, self.echo = total, slots, echo
+        self.start = time.perf_counter()
+        self.done = self.failed = 0
+
+    def finished(self, row, label):
+        self.done += 1
+        self.failed += row.get("status") != "ok"
+        if not self.echo:
+            return
+        elapsed = time.perf_counter() - self.start
+        left = self.total - self.done
+        eta = elapsed / self.done * left
+        self.echo(f"[{self.done}/{self.total}] {row['status']:6s} {label}  ({min(left, self.slots)} running, "
+                  f"{self.failed} failed, ETA {eta:.0f} s)")
 
 
 # ------------------------------------------------------------------ the table and plots

@@ -1,13 +1,12 @@
-"""Validation cases with references and error metrics, and the run-time-against-error driver.
+"""Validation cases with their references and error metrics.
 
 Each case (the validation cases shipped in sphnb.configs.validation, plus the paper's
-splash) is run at several resolutions and for each relevant scheme; every run yields
-its error metrics, from its own HDF5 frames, and its wall time. `sphnb validate` writes
-the results as JSON, a Markdown table and a log-log plot of error against wall time per
-case. The references and what each metric means are in docs/validation.md.
+splash) names its case file, its resolutions, the schemes it is run with and the function
+that computes its error metrics from a run's own HDF5 frames. sphnb.validation_runs runs
+them and writes the report; the references and what each metric means are in
+docs/validation.md.
 """
 import importlib.resources
-import json
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -15,7 +14,6 @@ from pathlib import Path
 import numpy as np
 
 from . import references as ref
-from .case import load_case
 from .diagnostics import nearest_distance
 from .features import case_tension
 from .options import FLUID
@@ -601,165 +599,3 @@ CASES = {
          for s in (0.04, 0.028, 0.02)],
         description="|crater penetration speed / (U/2) - 1| (Berberovic et al. 2009: about U/2)"),
 }
-
-
-def run_one(vcase, res, scheme, out_root, threads=None):
-    """Run one (case, resolution, scheme); return its record with metrics and wall time."""
-    from .solver import timed_run
-
-    label, dx, overrides = res
-    case = load_case(shipped_case(vcase.config), overrides=list(overrides) + list(vcase.schemes[scheme]))
-    run = timed_run(case, Path(out_root) / vcase.name / scheme.replace(" ", "_") / label)
-    sim = run.sim
-    record = {"case": vcase.name, "scheme": scheme, "resolution": label, "dx": dx, "n_particles": sim.state.n,
-              "n_fluid": sim.scene.n_fluid, "wall_s": run.wall_s, "steps": sim.state.step,
-              "status": "ok" if run.ok else f"failed: {run.status}"}  # an unstable variant is a result
-    record["metrics"] = vcase.metric(sim.run_path, case) if run.ok else {}
-    record["error"] = record["metrics"].get(vcase.primary, math.nan)
-    return record
-
-
-def convergence_order(records):
-    """Least-squares slope of log(error) against log(dx) over the successful runs."""
-    pts = [(r["dx"], r["error"]) for r in records if r["status"] == "ok" and r["error"] > 0 and math.isfinite(r["error"])]
-    if len(pts) < 2:
-        return math.nan
-    dx, err = np.log(np.array(pts)).T
-    return float(np.polyfit(dx, err, 1)[0])
-
-
-def markdown_table(vcase, records):
-    extra = list(vcase.extra)
-    lines = [f"### {vcase.name}: {vcase.description}", "",
-             f"| scheme | resolution | particles | steps | wall (s) | {vcase.primary} | " +
-             "".join(f"{k} | " for k in extra) + "status |",
-             "|---|---|---|---|---|---|" + "---|" * len(extra) + "---|"]
-    for r in records:
-        cells = "".join(f"{r['metrics'][k]:.4g} | " if k in r["metrics"] else " | " for k in extra)
-        lines.append(f"| {r['scheme']} | {r['resolution']} | {r['n_particles']} | {r['steps']} | {r['wall_s']:.1f} | "
-                     f"{r['error']:.4g} | {cells}{r['status'].split(':')[0]} |")
-    orders = {s: convergence_order([r for r in records if r["scheme"] == s]) for s in vcase.schemes}
-    lines += ["", "Observed convergence order (slope of log error against log dx): " +
-              ", ".join(f"{s} {o:.2f}" for s, o in orders.items()) + "."]
-    if math.isfinite(vcase.target):
-        lines.append(f"Target: {vcase.primary} < {vcase.target:g}.")
-    return "\n".join(lines) + "\n", orders
-
-
-def plot_error_against_time(vcase, records, png):
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
-    for scheme in vcase.schemes:
-        rs = [r for r in records if r["scheme"] == scheme and r["status"] == "ok" and r["error"] > 0
-              and math.isfinite(r["error"])]
-        if rs:
-            ax.loglog([r["wall_s"] for r in rs], [r["error"] for r in rs], "o-", label=scheme)
-            for r in rs:
-                ax.annotate(r["resolution"], (r["wall_s"], r["error"]), fontsize=7, xytext=(3, 3),
-                            textcoords="offset points")
-    if math.isfinite(vcase.target):
-        ax.axhline(vcase.target, color="grey", ls="--", lw=0.8, label="target")
-    from matplotlib.ticker import NullFormatter
-
-    ax.xaxis.set_minor_formatter(NullFormatter())
-    ax.yaxis.set_minor_formatter(NullFormatter())
-    ax.set_xlabel("wall time (s)")
-    ax.set_ylabel(vcase.primary)
-    ax.set_title(f"{vcase.name}: error against run time")
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(png)
-    plt.close(fig)
-
-
-def plot_dam_break_front(records, png):
-    """Surge front x/a against t sqrt(2g/a): every successful dam-break run, with the
-    Martin & Moyce (1952) points."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    rs = [r for r in records if r["case"] == "dam_break" and r["status"] == "ok" and "front_T" in r["metrics"]]
-    if not rs:
-        return None
-    fig, ax = plt.subplots(figsize=(5.5, 4.0), dpi=120)
-    styles = {"riemann-limited": "-", "riemann": ":", "classic": "--"}
-    for r in rs:
-        m = r["metrics"]
-        ax.plot(m["front_T"], m["front_Z"], styles.get(r["scheme"], "-"), lw=1,
-                label=f"{r['scheme']}, {r['resolution']}")
-    ax.plot(ref.MARTIN_MOYCE_FRONT_T, ref.MARTIN_MOYCE_FRONT_Z, "ko", ms=4, label="Martin & Moyce (1952)")
-    ax.set_xlim(0, 3.5)
-    ax.set_ylim(1, 5)
-    ax.set_xlabel("T = t sqrt(2g/a)")
-    ax.set_ylabel("front x/a")
-    ax.set_title("dam break: surge front against the experiment")
-    ax.legend(fontsize=6)
-    fig.tight_layout()
-    fig.savefig(png)
-    plt.close(fig)
-    return png
-
-
-def replot(json_path):
-    """Redraw the per-case plots next to a validation.json without running anything."""
-    json_path = Path(json_path)
-    records = json.loads(json_path.read_text())["records"]
-    for name in sorted({r["case"] for r in records}):
-        plot_error_against_time(CASES[name], [r for r in records if r["case"] == name],
-                                json_path.parent / f"{name}.png")
-    plot_dam_break_front(records, json_path.parent / "dam_break_front.png")
-
-
-def validate(names, out_root, level="full", log=print):
-    """Run the named cases and update the report in <out_root> (validation.json,
-    validation.md, one PNG per case). Records of cases not run this time are kept from
-    an existing validation.json, so re-running one case refreshes only its part."""
-    out_root = Path(out_root)
-    out_root.mkdir(parents=True, exist_ok=True)
-    new_records = []
-    for name in names:
-        vcase = CASES[name]
-        resolutions = vcase.resolutions[:1] if level == "quick" else vcase.resolutions
-        for scheme in vcase.schemes:
-            for res in resolutions:
-                r = run_one(vcase, res, scheme, out_root / "runs")
-                log(f"{name:20s} {scheme:20s} {r['resolution']:10s} {r['wall_s']:7.1f} s  "
-                    f"{vcase.primary} = {r['error']:.4g}  {r['status'].split(':')[0]}")
-                new_records.append(r)
-    kept = []
-    report = out_root / "validation.json"
-    if report.exists():
-        try:
-            kept = [r for r in json.loads(report.read_text())["records"] if r.get("case") not in names]
-        except (ValueError, KeyError, TypeError):
-            log(f"{report}: not a validation report; it is replaced")
-    return write_report(out_root, kept + new_records)
-
-
-def write_report(out_root, records):
-    """Write validation.json, validation.md and the per-case PNGs for `records`, cases
-    in the order of CASES; returns (records, orders)."""
-    out_root = Path(out_root)
-    md, orders, ordered = ["# sphnb validation: error against run time", ""], {}, []
-    for name, vcase in CASES.items():
-        rs = [r for r in records if r["case"] == name]
-        if not rs:
-            continue
-        table, orders[name] = markdown_table(vcase, rs)
-        md.append(table)
-        png = out_root / f"{name}.png"
-        plot_error_against_time(vcase, rs, png)
-        md.append(f"![{name}]({png.name})\n")
-        ordered += rs
-    if plot_dam_break_front(ordered, out_root / "dam_break_front.png"):
-        md.append("![dam break front](dam_break_front.png)\n")
-    (out_root / "validation.json").write_text(json.dumps({"records": ordered, "orders": orders}, indent=1,
-                                                         default=float))
-    (out_root / "validation.md").write_text("\n".join(md))
-    return ordered, orders

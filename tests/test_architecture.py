@@ -15,7 +15,7 @@ LAYERS = [
     {"integrate"},  # the time loop
     {"compiled", "diagnostics", "limits", "monitors", "probes"},  # around the time loop
     {"solver"},  # the run
-    {"validation", "gates", "plots", "sweep", "sweep_runner", "cli"},  # the tools
+    {"validation", "validation_runs", "gates", "plots", "sweep", "sweep_runner", "cli"},  # the tools
 ]
 
 

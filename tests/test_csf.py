@@ -98,7 +98,8 @@ def test_mode2_droplet_coarse(tmp_path):
     periods; its feature set is this file's): the period within 3.5 % of theory (measured 2.7 %;
     1.8 % at R/dx = 20) and the amplitude decaying (fitted rate 0.19 1/s, the viscous one
     0.08 1/s): the surface force feeds no growth."""
-    from sphnb.validation import CASES, run_one
+    from sphnb.validation import CASES
+    from sphnb.validation_runs import run_one
 
     case = CASES["oscillating_droplet"]
     r = run_one(case, case.resolutions[0], "csf", tmp_path)

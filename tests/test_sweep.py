@@ -188,3 +188,27 @@ def test_ctrl_c_stops_the_sweep_keeping_what_finished(tmp_path):
     assert again.returncode == 0, again.stdout + again.stderr
     table = json.loads((tmp_path / "intr" / "results.json").read_text())["rows"]
     assert [r["status"] for r in table] == ["ok"] * 5
+
+
+def test_validation_runs_on_the_sweep_runner_alike_here_and_on_a_cluster(tmp_path):
+    """`sphnb validate`'s runs are tasks of the sweep runner: the hydrostatic tank's quick set (four
+    schemes at dx = 0.04 m) one after another in this process and on a local cluster of 2 workers
+    gives the same records, metric for metric, and the report of each; every run leaves its result."""
+    from sphnb.validation import CASES
+    from sphnb.validation_runs import validate
+
+    here, _ = validate(["hydrostatic"], tmp_path / "here", level="quick", log=lambda line: None, threads=1)
+    there, _ = validate(["hydrostatic"], tmp_path / "there", level="quick", log=lambda line: None, workers=2,
+                        threads=1)
+    assert len(here) == len(CASES["hydrostatic"].schemes) == len(there)
+    for a, b in zip(here, there):
+        assert a["status"] == "ok" and b["status"] == "ok"
+        assert (a["scheme"], a["steps"], a["n_particles"], a["n_fluid"]) == (b["scheme"], b["steps"], b["n_particles"],
+                                                                            b["n_fluid"])
+        assert a["metrics"] == b["metrics"] and a["error"] == b["error"]
+        assert a["wall_s"] > 0
+    assert here[0]["error"] < CASES["hydrostatic"].target  # the default scheme
+    for out in ("here", "there"):
+        report = json.loads((tmp_path / out / "validation.json").read_text())
+        assert [r["metrics"] for r in report["records"]] == [r["metrics"] for r in here]
+        assert len(list((tmp_path / out / "runs").rglob(RESULT))) == len(here)

@@ -6,7 +6,8 @@ import math
 import numpy as np
 import pytest
 
-from sphnb.validation import CASES, convergence_order, run_one
+from sphnb.validation import CASES
+from sphnb.validation_runs import convergence_order, run_one
 
 
 def coarse(name, scheme, tmp_path):
