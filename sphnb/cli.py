@@ -398,7 +398,9 @@ def info(file):
 @click.option("--workers", type=click.IntRange(min=0), default=0, show_default=True,
               help="Run on an embedded Dask cluster of this many worker processes (0: one run after another here).")
 @click.option("--scheduler", metavar="ADDRESS", help="Run on the Dask cluster whose scheduler is at ADDRESS.")
-def validate(cases, out, quick, threads, workers, scheduler):
+@click.option("--scheme", "schemes", multiple=True, metavar="NAME",
+              help="Only this scheme or variant of each case (repeatable; default: all of them).")
+def validate(cases, out, quick, threads, workers, scheduler, schemes):
     """Run validation CASES (default: all) at several resolutions and schemes.
 
     Writes error-against-wall-time tables (Markdown, JSON) and log-log plots. The runs go through
@@ -416,11 +418,16 @@ def validate(cases, out, quick, threads, workers, scheduler):
     unknown = [n for n in names if n not in CASES]
     if unknown:
         _exit_with(f"unknown validation case {unknown[0]!r}: choose from {', '.join(CASES)}", EXIT_BAD_INPUT)
+    known = [s for n in names for s in CASES[n].schemes]
+    strange = [s for s in schemes if s not in known]
+    if strange:
+        _exit_with(f"--scheme {strange[0]!r}: not a scheme of {', '.join(names)} (they have: "
+                   f"{', '.join(dict.fromkeys(known))})", EXIT_BAD_INPUT)
     from .case import CaseError
 
     try:
         run_validation(names, out, level="quick" if quick else "full", log=click.echo, workers=workers,
-                       scheduler=scheduler, threads=threads)
+                       scheduler=scheduler, threads=threads, schemes=set(schemes))
     except KeyboardInterrupt:
         _exit_with(f"validation interrupted: the finished runs are in {Path(out) / 'runs'}", EXIT_INTERRUPTED)
     except CaseError as err:

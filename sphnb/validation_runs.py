@@ -146,12 +146,13 @@ def replot(json_path):
     plot_dam_break_front(records, json_path.parent / "dam_break_front.png")
 
 
-def validate(names, out_root, level="full", log=print, workers=0, scheduler=None, threads=None):
-    """Run the named cases and update the report in <out_root> (validation.json,
-    validation.md, one PNG per case). Records of cases not run this time are kept from
-    an existing validation.json, so re-running one case refreshes only its part. The runs go
-    through sphnb.sweep_runner: one after another here (workers = 0), or on a Dask cluster of
-    `workers` local processes or at `scheduler`."""
+def validate(names, out_root, level="full", log=print, workers=0, scheduler=None, threads=None, schemes=None):
+    """Run the named cases (under each of their schemes, or only those of theirs named in
+    `schemes`) and update the report in <out_root> (validation.json, validation.md, one PNG per
+    case). Records of cases not run this time are kept from an existing validation.json, so
+    re-running one case refreshes only its part. The runs go through sphnb.sweep_runner: one
+    after another here (workers = 0), or on a Dask cluster of `workers` local processes or at
+    `scheduler`."""
     from .sweep_runner import local_threads, run_tasks
 
     out_root = Path(out_root)
@@ -162,7 +163,8 @@ def validate(names, out_root, level="full", log=print, workers=0, scheduler=None
     for name in names:
         vcase = CASES[name]
         resolutions = vcase.resolutions[:1] if level == "quick" else vcase.resolutions
-        plan += [(vcase, res, scheme) for scheme in vcase.schemes for res in resolutions]
+        plan += [(vcase, res, scheme) for scheme in vcase.schemes if not schemes or scheme in schemes
+                 for res in resolutions]
     tasks = [validation_task(vcase, res, scheme, out_root / "runs", threads) for vcase, res, scheme in plan]
     new_records = [None] * len(plan)
 

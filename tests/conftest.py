@@ -1,4 +1,5 @@
 """Shared helpers: small, fast versions of the shipped cases."""
+import os
 from pathlib import Path
 
 import numpy as np
@@ -8,6 +9,26 @@ from sphnb.case import load_case
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
+
+def _threads_per_worker():
+    """numba threads per test process: the cores shared out among pytest-xdist's workers (two
+    workers of two threads each on two cores wait at every parallel loop's barrier for a thread
+    the other process holds); all cores without xdist."""
+    import numba
+
+    workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
+    return max(1, min(numba.config.NUMBA_NUM_THREADS, (os.cpu_count() or 1) // max(1, workers)))
+
+
+@pytest.fixture(autouse=True)
+def _numba_threads():
+    """Every test starts on its process's share of the cores (a test or a command that sets the
+    thread count does not pass it on). Results do not depend on it (tests/test_determinism.py)."""
+    import numba
+
+    numba.set_num_threads(_threads_per_worker())
+    yield
+
 
 # the paper's splash at twice the spacing: about 2,600 fluid particles
 COARSE_SPLASH = ["lattice.spacing=0.04", "smoothing.ratio=1.84"]

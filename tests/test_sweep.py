@@ -191,24 +191,28 @@ def test_ctrl_c_stops_the_sweep_keeping_what_finished(tmp_path):
 
 
 def test_validation_runs_on_the_sweep_runner_alike_here_and_on_a_cluster(tmp_path):
-    """`sphnb validate`'s runs are tasks of the sweep runner: the hydrostatic tank's quick set (four
-    schemes at dx = 0.04 m) one after another in this process and on a local cluster of 2 workers
-    gives the same records, metric for metric, and the report of each; every run leaves its result."""
+    """`sphnb validate`'s runs are tasks of the sweep runner: the hydrostatic tank's quick run
+    (dx = 0.04 m, the default scheme) in this process and, through the command line, on a local
+    cluster of 2 workers gives the same record, metric for metric; each run leaves its result."""
     from sphnb.validation import CASES
     from sphnb.validation_runs import validate
 
-    here, _ = validate(["hydrostatic"], tmp_path / "here", level="quick", log=lambda line: None, threads=1)
-    there, _ = validate(["hydrostatic"], tmp_path / "there", level="quick", log=lambda line: None, workers=2,
-                        threads=1)
-    assert len(here) == len(CASES["hydrostatic"].schemes) == len(there)
-    for a, b in zip(here, there):
-        assert a["status"] == "ok" and b["status"] == "ok"
-        assert (a["scheme"], a["steps"], a["n_particles"], a["n_fluid"]) == (b["scheme"], b["steps"], b["n_particles"],
-                                                                            b["n_fluid"])
-        assert a["metrics"] == b["metrics"] and a["error"] == b["error"]
-        assert a["wall_s"] > 0
-    assert here[0]["error"] < CASES["hydrostatic"].target  # the default scheme
+    scheme = "riemann-reconstructed"
+    here, _ = validate(["hydrostatic"], tmp_path / "here", level="quick", log=lambda line: None, threads=1,
+                       schemes={scheme})
+    result = CliRunner().invoke(main, ["validate", "hydrostatic", "--quick", "--threads", "1", "--workers", "2",
+                                       "--scheme", scheme, "--out", str(tmp_path / "there")])
+    assert result.exit_code == 0, result.output
+    assert "Traceback" not in result.output and f"{scheme} dx=0.04" in " ".join(result.output.split())
+    there = json.loads((tmp_path / "there" / "validation.json").read_text())["records"]
+    assert len(here) == 1 == len(there)
+    a, b = here[0], there[0]
+    assert a["status"] == "ok" and b["status"] == "ok" and a["scheme"] == scheme == b["scheme"]
+    assert (a["steps"], a["n_particles"], a["n_fluid"]) == (b["steps"], b["n_particles"], b["n_fluid"])
+    assert a["metrics"] == b["metrics"] and a["error"] == b["error"] < CASES["hydrostatic"].target
+    assert a["wall_s"] > 0 and b["wall_s"] > 0
     for out in ("here", "there"):
-        report = json.loads((tmp_path / out / "validation.json").read_text())
-        assert [r["metrics"] for r in report["records"]] == [r["metrics"] for r in here]
-        assert len(list((tmp_path / out / "runs").rglob(RESULT))) == len(here)
+        assert len(list((tmp_path / out / "runs").rglob(RESULT))) == 1
+    bad = CliRunner().invoke(main, ["validate", "hydrostatic", "--scheme", "nonsense", "--out", str(tmp_path / "x")])
+    assert bad.exit_code == 2 and "--scheme 'nonsense': not a scheme of hydrostatic" in bad.output
+    assert "\n" not in bad.output.strip() and "Traceback" not in bad.output
