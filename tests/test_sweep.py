@@ -174,13 +174,19 @@ def test_ctrl_c_stops_the_sweep_keeping_what_finished(tmp_path):
     path = sweep_file(tmp_path, '[[axis]]\nkey = "physics.alpha"\nvalues = [0.01, 0.02, 0.03, 0.04, 0.05]\n', "intr")
     path.write_text(path.read_text().replace('"time.end=0.05"', '"time.end=0.8"'))
     command = [sys.executable, "-m", "sphnb.cli", "sweep", str(path), "--workers", "2"]
-    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
+    here = signal.getsignal(signal.SIGINT)  # a process started with SIGINT ignored keeps ignoring it: not a terminal's job
+
+    def as_at_a_terminal():
+        signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+    p = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True,
+                         preexec_fn=as_at_a_terminal)
     deadline = time.time() + 300
     while not glob.glob(str(tmp_path / "intr" / "*" / RESULT)) and time.time() < deadline:
         time.sleep(0.05)
     os.killpg(p.pid, signal.SIGINT)
     out, _ = p.communicate(timeout=300)
-    assert p.returncode == 130, out
+    assert p.returncode == 130, (here, out)
     assert "Traceback" not in out and out.splitlines()[-1].startswith("sphnb: error: sweep interrupted")
     table = json.loads((tmp_path / "intr" / "results.json").read_text())["rows"]
     assert any(r["status"] == "ok" for r in table)
