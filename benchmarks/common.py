@@ -32,11 +32,8 @@ def runner_options(ap):
 def run_tasks(tasks, args):
     """The rows of sphnb.sweep_runner's tasks, run as --workers and --scheduler say (on local
     workers, each run gets its share of the cores)."""
-    from sphnb.sweep_runner import local_threads, run_tasks as run
+    from sphnb.sweep_runner import run_tasks as run
 
-    if args.workers:
-        for task in tasks:
-            task["threads"] = local_threads(args.workers)
     return run(tasks, workers=args.workers, scheduler=args.scheduler, echo=print)
 
 

@@ -64,30 +64,38 @@ def read_result(directory, digest):
     return row if row.get("digest") == digest and row.get("version") == __version__ else None
 
 
+def _task(case_path, overrides, directory, digest, threads, metrics, label, index=0, repeat=0, settings=(),
+          fresh=False, warm_up=True):
+    """What a worker needs to run one case (plain data). threads None: the runner's choice (this
+    process's numba threads, or the local workers' share of the cores)."""
+    return {"case_path": str(case_path), "overrides": list(overrides), "directory": str(directory), "digest": digest,
+            "threads": threads, "metrics": list(metrics), "index": index, "repeat": repeat,
+            "settings": [list(s) for s in settings], "label": label, "fresh": bool(fresh), "warm_up": bool(warm_up)}
+
+
 def task_of(sweep, variant):
-    """What a worker needs to run one variant of a sweep (plain data)."""
-    return {"case_path": str(sweep.case_path), "overrides": list(variant.overrides), "directory": str(variant.directory),
-            "digest": variant.digest, "threads": sweep.threads, "metrics": list(sweep.metrics),
-            "index": variant.index, "repeat": variant.repeat, "settings": [list(s) for s in variant.settings],
-            "label": variant.label, "fresh": False, "warm_up": True}
+    """The task of one variant of a sweep."""
+    return _task(sweep.case_path, variant.overrides, variant.directory, variant.digest, sweep.threads, sweep.metrics,
+                 variant.label, variant.index, variant.repeat, variant.settings)
 
 
 def make_task(case_path, overrides, directory, metrics=("steps", "wall_time"), threads=None, label="", index=0,
               fresh=True, warm_up=True, case=None):
     """A task outside a sweep file: `case_path` under `overrides`, run in `directory` with
-    `threads` numba threads (default: this process's). `fresh` runs it even where a result with
-    its key is stored (a benchmark measures again) and starts it over rather than resume;
+    `threads` numba threads (default: the runner's choice). `fresh` runs it even where a result
+    with its key is stored (a benchmark measures again) and starts it over rather than resume;
     `warm_up` (a run of no length first) keeps code loading out of its wall time. `case`: the
     resolved case, if the caller has it (its digest is the task's key)."""
-    import numba
-
     from .case import load_case
 
     case = case if case is not None else load_case(case_path, overrides=list(overrides))
-    return {"case_path": str(case_path), "overrides": list(overrides), "directory": str(directory),
-            "digest": case_digest(case), "threads": int(threads or numba.get_num_threads()), "metrics": list(metrics), "index": index,
-            "repeat": 0, "settings": [], "label": label or str(directory), "fresh": bool(fresh),
-            "warm_up": bool(warm_up)}
+    return _task(case_path, overrides, directory, case_digest(case), threads, metrics, label or str(directory), index,
+                 fresh=fresh, warm_up=warm_up)
+
+
+def _row_of(task):
+    """The fields a result row takes from its task."""
+    return {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
 
 
 def run_variant(task):
@@ -105,11 +113,12 @@ def run_variant(task):
     done = None if fresh else read_result(out, task["digest"])
     if done is not None:
         return {**done, "skipped": True}
-    numba.set_num_threads(max(1, min(task["threads"], numba.config.NUMBA_NUM_THREADS)))
+    if task["threads"]:  # else this process's threads (a local worker's: its share of the cores)
+        numba.set_num_threads(max(1, min(task["threads"], numba.config.NUMBA_NUM_THREADS)))
     out.mkdir(parents=True, exist_ok=True)
     mine = not fresh and _checkpoint_is_mine(out, task["digest"])
     _write_json(out / VARIANT, {"digest": task["digest"], "version": __version__, "overrides": task["overrides"]})
-    row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
+    row = _row_of(task)
     row.update(version=__version__, status="ok", message="", resumed=False, skipped=False)
     sim = None
     t0 = time.perf_counter()
@@ -266,12 +275,16 @@ def _validation_metrics(case_name, sim, cached):
 
 def local_workers(threads):
     """Workers of the embedded cluster: as many as the cores hold at `threads` numba threads each."""
-    return max(1, (os.cpu_count() or 1) // max(1, threads))
+    return _share_of_cores(threads)
 
 
 def local_threads(workers):
     """numba threads per run on `workers` local workers: the cores shared out, at least one."""
-    return max(1, (os.cpu_count() or 1) // max(1, workers))
+    return _share_of_cores(workers)
+
+
+def _share_of_cores(n):
+    return max(1, (os.cpu_count() or 1) // max(1, n))
 
 
 def run_sweep(sweep, scheduler=None, workers=None, echo=print):
@@ -328,7 +341,8 @@ def _run_on_cluster(tasks, workers, scheduler, echo, on_row, rows, key_prefix):
     from dask.distributed import Client, LocalCluster, as_completed
 
     logging.getLogger("distributed").setLevel(logging.ERROR)  # the nannies' notes on closing workers
-    threads = max(task["threads"] for task in tasks)
+    # numba's thread pool of a local worker: the tasks' own count, else the worker's share of the cores
+    threads = max((task["threads"] or 0 for task in tasks), default=0) or local_threads(workers)
     cluster = None
     if scheduler:
         client = Client(scheduler)
@@ -350,8 +364,7 @@ def _run_on_cluster(tasks, workers, scheduler, echo, on_row, rows, key_prefix):
             try:
                 row = future.result()
             except Exception as err:  # the task itself failed (not the run: that is a result), e.g. a worker lost too often
-                task = tasks[k]
-                row = {key: task[key] for key in ("index", "repeat", "settings", "label", "digest", "directory")}
+                row = _row_of(tasks[k])
                 row.update(status="failed", message=" ".join(f"{type(err).__name__}: {err}".split()), metrics={})
             rows[k] = row
             progress.finished(row, tasks[k]["label"])

@@ -153,12 +153,10 @@ def validate(names, out_root, level="full", log=print, workers=0, scheduler=None
     re-running one case refreshes only its part. The runs go through sphnb.sweep_runner: one
     after another here (workers = 0), or on a Dask cluster of `workers` local processes or at
     `scheduler`."""
-    from .sweep_runner import local_threads, run_tasks
+    from .sweep_runner import run_tasks
 
     out_root = Path(out_root)
     out_root.mkdir(parents=True, exist_ok=True)
-    if workers and not scheduler and not threads:
-        threads = local_threads(workers)  # the cores shared out among the local workers
     plan = []  # (validation case, resolution, scheme) of each run
     for name in names:
         vcase = CASES[name]

@@ -16,8 +16,10 @@ def _threads_per_worker():
     the other process holds); all cores without xdist."""
     import numba
 
+    from sphnb.sweep_runner import local_threads
+
     workers = int(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") or 1)
-    return max(1, min(numba.config.NUMBA_NUM_THREADS, (os.cpu_count() or 1) // max(1, workers)))
+    return min(numba.config.NUMBA_NUM_THREADS, local_threads(workers))
 
 
 @pytest.fixture(autouse=True)

@@ -10,7 +10,8 @@ The step is the smallest of
 The first two change every step and are evaluated in compiled code; the others are fixed
 for a run. With dual-criteria stepping these bound the acoustic sub-step (acoustic, force) and
 the advective step (force and the fixed limits), which is also at most
-    advective       cfl_ad h / |v|_max                (Zhang, Rezavand & Hu 2020; cfl_ad = 0.25)
+    advective       cfl_ad h / |v|_max                (Zhang, Rezavand & Hu 2020, who take cfl_ad = 0.25;
+                                                       time.advective_cfl, default 0.15)
 """
 import math
 
